@@ -1,0 +1,73 @@
+//! Command-line interface. Each subcommand lives in its own file with its `Args` and `run`.
+//!
+//! Exit codes: 0 success, 1 error, 2 invalid command line (clap), 3 the simulation diverged.
+
+mod bench;
+mod compare;
+mod fit;
+mod generate;
+mod measure;
+mod progress;
+mod render;
+mod reproduce;
+mod scenes;
+mod simulate;
+mod view;
+
+use clap::{Parser, Subcommand};
+
+/// Data-driven cloth simulation: a learnt next-state predictor in place of mass-spring forces.
+#[derive(Debug, Parser)]
+#[command(name = "regcloth", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run every experiment of the paper and write the report.
+    Reproduce(reproduce::Args),
+    /// List the built-in scenes, or print one as an editable TOML file.
+    Scenes(scenes::Args),
+    /// Run a scene with an integrator or a learnt model.
+    Simulate(simulate::Args),
+    /// Generate training data from the 1D spring.
+    Generate(generate::Args),
+    /// Fit a learnt spring to training data.
+    Fit(fit::Args),
+    /// Run the reference and a learnt model side by side and compare them.
+    Compare(compare::Args),
+    /// Measure the stiffness of a structure under a stepper.
+    Measure(measure::Args),
+    /// Render a saved trajectory CSV to PNG, GIF, OBJ or GLB.
+    Render(render::Args),
+    /// Write a self-contained HTML viewer of one or two trajectories.
+    View(view::Args),
+    /// Measure step speed.
+    Bench(bench::Args),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Reproduce(a) => reproduce::run(a),
+        Command::Scenes(a) => scenes::run(a),
+        Command::Simulate(a) => simulate::run(a),
+        Command::Generate(a) => generate::run(a),
+        Command::Fit(a) => fit::run(a),
+        Command::Compare(a) => compare::run(a),
+        Command::Measure(a) => measure::run(a),
+        Command::Render(a) => render::run(a),
+        Command::View(a) => view::run(a),
+        Command::Bench(a) => bench::run(a),
+    }
+}
+
+/// Maps an error to the process exit code.
+pub fn exit_code(err: &anyhow::Error) -> u8 {
+    match err.downcast_ref::<regcloth::Error>() {
+        Some(regcloth::Error::Diverged(_)) => 3,
+        _ => 1,
+    }
+}

@@ -1,0 +1,107 @@
+//! The one error type of the library.
+//!
+//! Every variant that comes from a user's input names the field (or file) and the value, so
+//! that the CLI can print it as is.
+
+use std::path::PathBuf;
+
+/// Why a run stopped: the first non-finite value or the first bound that was exceeded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Divergence {
+    /// Number of steps that completed before the failing one (the failing step is `step + 1`).
+    pub step: u64,
+    /// Index of the offending particle.
+    pub particle: usize,
+    /// What went wrong.
+    pub reason: DivergenceReason,
+}
+
+/// The kind of divergence found by the guard.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DivergenceReason {
+    /// A position or velocity became NaN or infinite.
+    NonFinite,
+    /// A spring attached to the particle is stretched beyond the guard's ratio.
+    Stretch { spring: usize, ratio: f64, limit: f64 },
+    /// The particle's speed exceeds the guard's bound.
+    Speed { speed: f64, limit: f64 },
+}
+
+impl std::fmt::Display for Divergence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let step = self.step + 1;
+        let p = self.particle;
+        match &self.reason {
+            DivergenceReason::NonFinite => {
+                write!(f, "step {step}: particle {p} has a non-finite position or velocity")
+            }
+            DivergenceReason::Stretch { spring, ratio, limit } => write!(
+                f,
+                "step {step}: spring {spring} at particle {p} is stretched to {ratio:.3e} times its rest length (limit {limit})"
+            ),
+            DivergenceReason::Speed { speed, limit } => write!(
+                f,
+                "step {step}: particle {p} moves at {speed:.3e} (limit {limit})"
+            ),
+        }
+    }
+}
+
+/// Errors of the regcloth library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A parameter has an invalid value. `field` is the dotted path a user would write.
+    #[error("invalid {field} = {value}: {reason}")]
+    InvalidParameter { field: String, value: String, reason: String },
+
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// A scene or configuration file is not valid TOML or has unknown or missing keys.
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+
+    /// The name is neither a built-in scene nor an existing file.
+    #[error("unknown scene '{0}': not a built-in scene (see `regcloth scenes`) and no such file")]
+    UnknownScene(String),
+
+    /// The simulation produced NaN/inf or left the guard's bounds.
+    #[error("simulation diverged at {0}")]
+    Diverged(Divergence),
+
+    /// A model file or model is invalid.
+    #[error("invalid model: {0}")]
+    Model(String),
+
+    /// A data set is invalid.
+    #[error("invalid dataset: {0}")]
+    Dataset(String),
+
+    /// Fitting failed (rank deficiency, too few samples...).
+    #[error("fit failed: {0}")]
+    Fit(String),
+
+    /// A stiffness measurement did not reach a steady state.
+    #[error("did not settle within {steps} steps (last change {change:.3e}, tolerance {tolerance:.1e})")]
+    NotSettled { steps: u64, change: f64, tolerance: f64 },
+}
+
+/// Short-hand result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An [`Error::InvalidParameter`] built from displayable parts.
+    pub fn invalid(field: impl Into<String>, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        Error::InvalidParameter { field: field.into(), value: value.to_string(), reason: reason.into() }
+    }
+
+    /// An [`Error::Io`] for `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+}

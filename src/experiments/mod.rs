@@ -1,0 +1,1 @@
+//! Experiments: stiffness measurement, run comparison and the paper reproduction.

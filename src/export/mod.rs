@@ -1,0 +1,1 @@
+//! Exporters: PNG renders, GIF animations, OBJ/GLB meshes and the browser viewer.

@@ -1,0 +1,85 @@
+//! Steppers advance a [`System`] by one time step `Δt`.
+//!
+//! Physics-based integrators (semi-implicit and explicit Euler) and the learnt next-state
+//! predictors sit behind the one [`Stepper`] trait, so every experiment, exporter and benchmark
+//! runs any of them the same way. A stepper owns its scratch buffers; `step` does not allocate.
+//!
+//! | stepper | file | method |
+//! |---|---|---|
+//! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference) |
+//! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
+
+mod explicit_euler;
+mod semi_implicit_euler;
+
+pub use explicit_euler::ExplicitEuler;
+pub use semi_implicit_euler::SemiImplicitEuler;
+
+use crate::error::{Error, Result};
+use crate::system::System;
+
+/// Advances a system by one step. Implementations own their scratch memory.
+pub trait Stepper: Send {
+    /// A stable, kebab-case name (`msm-semi-implicit`, `learnt-averaged`, ...).
+    fn name(&self) -> &'static str;
+
+    /// Checks that this stepper can run `system` with step `dt`, and sizes scratch buffers.
+    ///
+    /// Called once before the first step, and again whenever the system or `dt` changes.
+    fn prepare(&mut self, system: &System, dt: f64) -> Result<()>;
+
+    /// Advances `system` by `dt`. Pinned particles (inverse mass zero) never move.
+    fn step(&mut self, system: &mut System, dt: f64);
+}
+
+/// The physics-based integrators, as named on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Semi-implicit (symplectic) Euler.
+    SemiImplicitEuler,
+    /// Explicit (forward) Euler.
+    ExplicitEuler,
+}
+
+impl Integrator {
+    /// All integrators.
+    pub const ALL: [Integrator; 2] = [Integrator::SemiImplicitEuler, Integrator::ExplicitEuler];
+
+    /// The stepper for this integrator.
+    #[must_use]
+    pub fn stepper(self) -> Box<dyn Stepper> {
+        match self {
+            Integrator::SemiImplicitEuler => Box::new(SemiImplicitEuler::default()),
+            Integrator::ExplicitEuler => Box::new(ExplicitEuler::default()),
+        }
+    }
+
+    /// The name used on the command line and in tables.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::SemiImplicitEuler => "semi-implicit-euler",
+            Integrator::ExplicitEuler => "explicit-euler",
+        }
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Integrator::ALL
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| Error::invalid("integrator", s, "expected semi-implicit-euler or explicit-euler"))
+    }
+}
+
+/// Checks a time step.
+pub fn check_dt(dt: f64) -> Result<()> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid("dt", dt, "must be a positive finite number of seconds"))
+    }
+}
