@@ -1,1 +1,3 @@
 //! Exporters: PNG renders, GIF animations, OBJ/GLB meshes and the browser viewer.
+
+pub mod font;
