@@ -1,1 +1,4 @@
 //! Experiments: stiffness measurement, run comparison and the paper reproduction.
+
+pub mod compare;
+pub mod stiffness;

@@ -27,3 +27,18 @@ pub trait SpringModel: Send + Sync {
     /// The scenario the model was trained in.
     fn frame(&self) -> TrainingFrame;
 }
+
+/// Refuses a model fitted at step `model_dt` for a simulation at step `sim_dt`: the learnt map
+/// is a one-step map, valid only at its training step.
+pub fn check_model_dt(model_dt: f64, sim_dt: f64) -> crate::Result<()> {
+    crate::stepper::check_dt(sim_dt)?;
+    if (model_dt - sim_dt).abs() <= 1e-12 * model_dt.abs().max(sim_dt.abs()) {
+        Ok(())
+    } else {
+        Err(crate::Error::invalid(
+            "dt",
+            sim_dt,
+            format!("the learnt model was trained at dt = {model_dt}; a learnt spring is a one-step map and only valid at its training dt"),
+        ))
+    }
+}

@@ -8,11 +8,18 @@
 //! |---|---|---|
 //! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference) |
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
+//! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
+//! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
 
 mod explicit_euler;
+mod learnt_averaged;
+pub mod learnt_frame;
+mod learnt_superposed;
 mod semi_implicit_euler;
 
 pub use explicit_euler::ExplicitEuler;
+pub use learnt_averaged::{averaged_increment, LearntAveraged};
+pub use learnt_superposed::{superposed_increment, LearntSuperposed};
 pub use semi_implicit_euler::SemiImplicitEuler;
 
 use crate::error::{Error, Result};
@@ -81,5 +88,48 @@ pub fn check_dt(dt: f64) -> Result<()> {
         Ok(())
     } else {
         Err(Error::invalid("dt", dt, "must be a positive finite number of seconds"))
+    }
+}
+
+/// How a learnt spring is assembled into a structure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Assembly {
+    /// The paper's: predictions with the particle's own velocity, averaged over its springs.
+    Averaged,
+    /// Ours: spring terms with relative velocities, summed like forces; drift applied once.
+    Superposed,
+}
+
+impl Assembly {
+    /// Both assemblies.
+    pub const ALL: [Assembly; 2] = [Assembly::Averaged, Assembly::Superposed];
+
+    /// The stepper of this assembly for `model`.
+    #[must_use]
+    pub fn stepper<M: crate::learning::SpringModel + 'static>(self, model: M) -> Box<dyn Stepper> {
+        match self {
+            Assembly::Averaged => Box::new(LearntAveraged::new(model)),
+            Assembly::Superposed => Box::new(LearntSuperposed::new(model)),
+        }
+    }
+
+    /// The name used on the command line.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Assembly::Averaged => "averaged",
+            Assembly::Superposed => "superposed",
+        }
+    }
+}
+
+impl std::str::FromStr for Assembly {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Assembly::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| Error::invalid("assembly", s, "expected averaged or superposed"))
     }
 }

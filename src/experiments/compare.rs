@@ -1,0 +1,106 @@
+//! Side-by-side rollouts of two steppers on one scene, and the metrics that compare them.
+//!
+//! The rollout position RMSE at step `n` is `sqrt(mean_p |x_p^a(n) − x_p^b(n)|²)` over all
+//! particles, the metric MeshGraphNets and GNS report for learnt simulators.
+
+use crate::error::Result;
+use crate::simulation::Simulation;
+use crate::stepper::Stepper;
+use crate::system::{Energy, System};
+use crate::trajectory::Trajectory;
+use glam::DVec3;
+
+/// Steps at which the rollout RMSE is reported.
+pub const RMSE_STEPS: [u64; 4] = [1, 10, 100, 1000];
+
+/// The comparison of a run `b` against a reference run `a`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Comparison {
+    /// Name of stepper `a` (the reference).
+    pub reference: String,
+    /// Name of stepper `b`.
+    pub candidate: String,
+    /// Steps run.
+    pub steps: u64,
+    /// `(step, rmse)` at each of [`RMSE_STEPS`] within `steps`, m.
+    pub rollout_rmse: Vec<(u64, f64)>,
+    /// Largest particle distance between the runs at any step, m.
+    pub max_deviation: f64,
+    /// Step of `max_deviation`.
+    pub max_deviation_step: u64,
+    /// Energies of the reference at the end.
+    pub reference_energy: Energy,
+    /// Energies of the candidate at the end.
+    pub candidate_energy: Energy,
+    /// Position RMSE of the final frame, m.
+    pub final_rmse: f64,
+    /// Largest particle distance in the final frame, m.
+    pub final_max_distance: f64,
+}
+
+/// Position RMSE between two states.
+#[must_use]
+pub fn rmse(a: &[DVec3], b: &[DVec3]) -> f64 {
+    let sum: f64 = a.iter().zip(b).map(|(x, y)| x.distance_squared(*y)).sum();
+    (sum / a.len().max(1) as f64).sqrt()
+}
+
+/// Largest per-particle distance between two states.
+#[must_use]
+pub fn max_distance(a: &[DVec3], b: &[DVec3]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x.distance(*y)).fold(0.0, f64::max)
+}
+
+/// Runs `reference` and `candidate` on copies of `system` for `frames` frames of `substeps`
+/// steps, and returns the comparison with both trajectories.
+pub fn compare(
+    system: &System,
+    reference: Box<dyn Stepper>,
+    candidate: Box<dyn Stepper>,
+    dt: f64,
+    frames: usize,
+    substeps: usize,
+    mut on_frame: impl FnMut(usize),
+) -> Result<(Comparison, Trajectory, Trajectory)> {
+    let mut a = Simulation::new(system.clone(), reference, dt)?;
+    let mut b = Simulation::new(system.clone(), candidate, dt)?;
+    let frame_dt = dt * substeps as f64;
+    let mut ta = Trajectory::new(system.topology, frame_dt);
+    let mut tb = Trajectory::new(system.topology, frame_dt);
+    ta.push(&a.system.particles.position);
+    tb.push(&b.system.particles.position);
+    let mut rollout_rmse = Vec::new();
+    let (mut max_deviation, mut max_deviation_step) = (0.0, 0);
+    for f in 1..=frames {
+        for _ in 0..substeps {
+            a.step()?;
+            b.step()?;
+            let (xa, xb) = (&a.system.particles.position, &b.system.particles.position);
+            let step = a.steps();
+            if RMSE_STEPS.contains(&step) {
+                rollout_rmse.push((step, rmse(xa, xb)));
+            }
+            let d = max_distance(xa, xb);
+            if d > max_deviation {
+                (max_deviation, max_deviation_step) = (d, step);
+            }
+        }
+        ta.push(&a.system.particles.position);
+        tb.push(&b.system.particles.position);
+        on_frame(f);
+    }
+    let (xa, xb) = (&a.system.particles.position, &b.system.particles.position);
+    let comparison = Comparison {
+        reference: a.stepper_name().into(),
+        candidate: b.stepper_name().into(),
+        steps: a.steps(),
+        rollout_rmse,
+        max_deviation,
+        max_deviation_step,
+        reference_energy: a.system.energy(),
+        candidate_energy: b.system.energy(),
+        final_rmse: rmse(xa, xb),
+        final_max_distance: max_distance(xa, xb),
+    };
+    Ok((comparison, ta, tb))
+}
