@@ -1,0 +1,497 @@
+//! Training data: samples `(e, v, Δe, Δv)` generated from the `spring1d` reference scene.
+//!
+//! [`GenerateSettings`] describes a training campaign (one data set per stiffness);
+//! [`GenerateSettings::check`] validates it and [`generate`] runs it. Each trajectory starts
+//! the particle at rest with an initial stretch `d` (positive extends, negative compresses) and
+//! is integrated by the library's own reference path: the built-in
+//! [`spring1d`](crate::scene::builtin::spring1d) scene built into a [`System`] and stepped with
+//! [`SemiImplicitEuler`]. Every step gives one sample: the input `(e(t), v(t))` and the target
+//! `(e(t+Δt) − e(t), v(t+Δt) − v(t))`, with `e = |x₁ − x₀| − L` and `v = (v₁ − v₀)·u` read
+//! from the spring's geometry. Optional Gaussian noise of standard deviation `noise` is added
+//! to both targets, drawn from ChaCha8 seeded with `seed` (the same stream for every stiffness,
+//! so any one data set is reproduced from its own settings).
+//!
+//! The samples are stored trajectory after trajectory, in the order of `stretches`.
+//!
+//! # Files
+//!
+//! * CSV: header `e,v,de,dv`, one sample a line, floats written with Rust's shortest
+//!   round-trip formatting, so reading gives back the same bits.
+//! * NumPy `.npy` (v1.0, `<f8`, shape `(N, 4)`, C order): `numpy.load("data.npy")`.
+//! * A JSON sidecar `FILE.json` beside the data file (e.g. `data.csv.json`), holding the
+//!   [`TrainingInfo`] that produced it. [`Dataset::load`] needs it: the fit reads Δt and m
+//!   from it.
+
+use super::npy;
+use crate::error::{Error, Result};
+use crate::scene::builtin;
+use crate::stepper::{SemiImplicitEuler, Stepper};
+use crate::System;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The settings that produced one data set (one stiffness). Stored in the data set's JSON
+/// sidecar and in the `"training"` section of a model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingInfo {
+    /// Spring stiffness k, N/m.
+    pub stiffness: f64,
+    /// Spring damping c, N·s/m.
+    pub damping: f64,
+    /// Time step Δt, s.
+    pub dt: f64,
+    /// Particle mass m, kg.
+    pub mass: f64,
+    /// Spring rest length L, m.
+    pub rest_length: f64,
+    /// Initial stretches d of the trajectories, m.
+    pub stretches: Vec<f64>,
+    /// Steps (samples) per trajectory.
+    pub steps: usize,
+    /// Standard deviation of the Gaussian noise on the targets (m for Δe, m/s for Δv).
+    pub noise: f64,
+    /// Seed of the noise generator.
+    pub seed: u64,
+}
+
+/// A training campaign: one data set per stiffness. `Default` is the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerateSettings {
+    /// Stiffnesses k, N/m, one data set each. Default the paper's `[100, 250, 500, 750, 1000]`.
+    pub stiffness: Vec<f64>,
+    /// Spring damping c, N·s/m. Default [`builtin::PAPER_DAMPING`] (1), the paper scenes'.
+    pub damping: f64,
+    /// Time step Δt, s. Default [`builtin::PAPER_DT`] (0.01).
+    pub dt: f64,
+    /// Particle mass m, kg. Default 1 (the paper's).
+    pub mass: f64,
+    /// Spring rest length L, m. Default 1.
+    pub rest_length: f64,
+    /// Initial stretches d, m: one trajectory each, compression (< 0) and extension (> 0).
+    /// Default `[-0.5, -0.3, -0.1, 0.1, 0.3, 0.5]`.
+    pub stretches: Vec<f64>,
+    /// Steps (samples) per trajectory. Default 500 (5 s at the default Δt).
+    pub steps: usize,
+    /// Standard deviation of the Gaussian noise added to both targets. Default 0.
+    pub noise: f64,
+    /// Seed of the noise generator. Default 0.
+    pub seed: u64,
+}
+
+impl Default for GenerateSettings {
+    fn default() -> Self {
+        GenerateSettings {
+            stiffness: vec![100.0, 250.0, 500.0, 750.0, 1000.0],
+            damping: builtin::PAPER_DAMPING,
+            dt: builtin::PAPER_DT,
+            mass: 1.0,
+            rest_length: 1.0,
+            stretches: vec![-0.5, -0.3, -0.1, 0.1, 0.3, 0.5],
+            steps: 500,
+            noise: 0.0,
+            seed: 0,
+        }
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, v, "must be a positive finite number"))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, v, "must be a non-negative finite number"))
+    }
+}
+
+impl GenerateSettings {
+    /// Settings with the paper's defaults and a single stiffness `k`.
+    #[must_use]
+    pub fn for_stiffness(k: f64) -> Self {
+        GenerateSettings { stiffness: vec![k], ..Default::default() }
+    }
+
+    /// Checks every field; names the first bad one.
+    pub fn check(&self) -> Result<()> {
+        if self.stiffness.is_empty() {
+            return Err(Error::invalid("stiffness", "[]", "list at least one stiffness"));
+        }
+        for (n, &k) in self.stiffness.iter().enumerate() {
+            positive(&format!("stiffness[{n}]"), k)?;
+            if self.stiffness[..n].contains(&k) {
+                return Err(Error::invalid(format!("stiffness[{n}]"), k, "is listed twice"));
+            }
+        }
+        self.info(self.stiffness[0]).check()
+    }
+
+    /// The [`TrainingInfo`] of the data set of stiffness `k`.
+    #[must_use]
+    pub fn info(&self, k: f64) -> TrainingInfo {
+        TrainingInfo {
+            stiffness: k,
+            damping: self.damping,
+            dt: self.dt,
+            mass: self.mass,
+            rest_length: self.rest_length,
+            stretches: self.stretches.clone(),
+            steps: self.steps,
+            noise: self.noise,
+            seed: self.seed,
+        }
+    }
+}
+
+impl TrainingInfo {
+    /// Checks every field; names the first bad one.
+    pub fn check(&self) -> Result<()> {
+        positive("stiffness", self.stiffness)?;
+        non_negative("damping", self.damping)?;
+        positive("dt", self.dt)?;
+        positive("mass", self.mass)?;
+        positive("rest_length", self.rest_length)?;
+        if self.stretches.is_empty() {
+            return Err(Error::invalid("stretches", "[]", "list at least one initial stretch"));
+        }
+        for (n, &d) in self.stretches.iter().enumerate() {
+            if !(d.is_finite() && d > -self.rest_length) {
+                return Err(Error::invalid(
+                    format!("stretches[{n}]"),
+                    d,
+                    format!("must be finite and greater than -rest_length = {}", -self.rest_length),
+                ));
+            }
+        }
+        if self.steps == 0 {
+            return Err(Error::invalid("steps", 0, "must be at least 1"));
+        }
+        non_negative("noise", self.noise)?;
+        Ok(())
+    }
+
+    /// The training frame of a model fitted to this data.
+    #[must_use]
+    pub fn frame(&self) -> super::TrainingFrame {
+        super::TrainingFrame { dt: self.dt, mass: self.mass, rest_length: self.rest_length }
+    }
+}
+
+/// A training set: its settings and its samples `[e, v, Δe, Δv]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Dataset {
+    /// The settings that produced the samples.
+    pub info: TrainingInfo,
+    /// Samples `[e, v, Δe, Δv]`: elongation m, velocity m/s, and their changes over one step.
+    pub samples: Vec<[f64; 4]>,
+}
+
+/// Column names, in file order.
+pub const COLUMNS: [&str; 4] = ["e", "v", "de", "dv"];
+
+/// The CSV header line.
+pub const CSV_HEADER: &str = "e,v,de,dv";
+
+/// Generates one data set per stiffness of `settings` (after checking them).
+pub fn generate(settings: &GenerateSettings) -> Result<Vec<Dataset>> {
+    settings.check()?;
+    settings.stiffness.iter().map(|&k| generate_one(&settings.info(k))).collect()
+}
+
+/// Generates the data set described by `info` (after checking it).
+///
+/// Fails if a trajectory leaves the domain where the 1D spring is linear (the particle reaches
+/// the anchor, e ≤ −L) or becomes non-finite: both mean the semi-implicit Euler step is
+/// unstable for this `k Δt² / m`.
+pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
+    info.check()?;
+    let dt = info.dt;
+    let mut samples = Vec::with_capacity(info.stretches.len() * info.steps);
+    let mut stepper = SemiImplicitEuler::default();
+    for (n, &d) in info.stretches.iter().enumerate() {
+        let mut spec = builtin::spring1d();
+        spec.dt = dt;
+        let s = spec.spring1d.as_mut().expect("the spring1d scene has a [spring1d] section");
+        s.mass = info.mass;
+        s.stiffness = info.stiffness;
+        s.damping = info.damping;
+        s.rest_length = info.rest_length;
+        s.stretch = d;
+        let mut system = spec.build()?;
+        stepper.prepare(&system, dt)?;
+        let (mut e, mut v) = spring_state(&system);
+        for step in 0..info.steps {
+            stepper.step(&mut system, dt);
+            let (e1, v1) = spring_state(&system);
+            if !(e1.is_finite() && v1.is_finite() && e1 > -info.rest_length) {
+                return Err(Error::invalid(
+                    format!("stretches[{n}]"),
+                    d,
+                    format!(
+                        "the trajectory left the linear domain at step {} (e = {e1:e}, v = {v1:e}): \
+                         semi-implicit Euler is unstable or too coarse for k = {}, dt = {dt}, m = {}",
+                        step + 1,
+                        info.stiffness,
+                        info.mass
+                    ),
+                ));
+            }
+            samples.push([e, v, e1 - e, v1 - v]);
+            (e, v) = (e1, v1);
+        }
+    }
+    if info.noise > 0.0 {
+        let normal = Normal::new(0.0, info.noise).map_err(|e| Error::invalid("noise", info.noise, e.to_string()))?;
+        let mut rng = ChaCha8Rng::seed_from_u64(info.seed);
+        for s in &mut samples {
+            s[2] += normal.sample(&mut rng);
+            s[3] += normal.sample(&mut rng);
+        }
+    }
+    Ok(Dataset { info: info.clone(), samples })
+}
+
+/// Elongation `|x₁ − x₀| − L` and elongation rate `(v₁ − v₀)·u` of the system's spring 0.
+fn spring_state(system: &System) -> (f64, f64) {
+    let (i, j) = (system.springs.i[0] as usize, system.springs.j[0] as usize);
+    let ps = &system.particles;
+    let d = ps.position[i] - ps.position[j];
+    let len = d.length();
+    let u = d / len;
+    (len - system.springs.rest_length[0], (ps.velocity[i] - ps.velocity[j]).dot(u))
+}
+
+/// The data file format, chosen by the file extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DataFormat {
+    /// `.csv`
+    Csv,
+    /// `.npy`
+    Npy,
+}
+
+impl DataFormat {
+    /// The format of `path` from its extension (`.csv` or `.npy`, any case).
+    pub fn from_path(path: &Path) -> Result<Self> {
+        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+            Some("csv") => Ok(DataFormat::Csv),
+            Some("npy") => Ok(DataFormat::Npy),
+            _ => Err(Error::invalid(
+                "data file",
+                path.display(),
+                "the extension must be .csv or .npy (it chooses the format)",
+            )),
+        }
+    }
+}
+
+/// Path of the JSON settings sidecar of a data file: the file name with `.json` appended.
+#[must_use]
+pub fn sidecar_path(data: &Path) -> PathBuf {
+    let mut s = data.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+/// The JSON sidecar of a data file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Sidecar {
+    format: String,
+    version: u32,
+    columns: Vec<String>,
+    samples: usize,
+    training: TrainingInfo,
+}
+
+const SIDECAR_FORMAT: &str = "regcloth-dataset";
+
+impl Dataset {
+    /// Checks the samples: at least one, all finite.
+    pub fn check(&self) -> Result<()> {
+        if self.samples.is_empty() {
+            return Err(Error::Dataset("no samples".into()));
+        }
+        for (r, s) in self.samples.iter().enumerate() {
+            for (c, x) in s.iter().enumerate() {
+                if !x.is_finite() {
+                    return Err(Error::Dataset(format!("sample {r}, column {}: {x} is not finite", COLUMNS[c])));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of samples.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// True when there are no samples.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Writes the samples to `path` (CSV or NPY by extension) and the settings to its sidecar,
+    /// both atomically.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        match DataFormat::from_path(path)? {
+            DataFormat::Csv => write_csv(path, &self.samples)?,
+            DataFormat::Npy => npy::write(path, &self.samples)?,
+        }
+        let sidecar = Sidecar {
+            format: SIDECAR_FORMAT.into(),
+            version: 1,
+            columns: COLUMNS.iter().map(|s| s.to_string()).collect(),
+            samples: self.samples.len(),
+            training: self.info.clone(),
+        };
+        let json = serde_json::to_string_pretty(&sidecar).expect("a sidecar always serialises");
+        crate::io::write_bytes_atomic(&sidecar_path(path), format!("{json}\n").as_bytes())
+    }
+
+    /// Reads a data file (CSV or NPY by extension) and its JSON sidecar, and checks them.
+    pub fn load(path: &Path) -> Result<Self> {
+        let samples = read_samples(path)?;
+        let side = sidecar_path(path);
+        if !side.exists() {
+            return Err(Error::Dataset(format!(
+                "{}: no settings sidecar {} (written by `regcloth generate`; it gives dt, mass, ...)",
+                path.display(),
+                side.display()
+            )));
+        }
+        let text = crate::io::read_to_string(&side)?;
+        let sc: Sidecar =
+            serde_json::from_str(&text).map_err(|e| Error::Dataset(format!("{}: {e}", side.display())))?;
+        if sc.format != SIDECAR_FORMAT {
+            return Err(Error::Dataset(format!(
+                "{}: unknown format {:?} (expected {SIDECAR_FORMAT:?})",
+                side.display(),
+                sc.format
+            )));
+        }
+        if sc.version != 1 {
+            return Err(Error::Dataset(format!("{}: unsupported version {} (expected 1)", side.display(), sc.version)));
+        }
+        if sc.columns != COLUMNS {
+            return Err(Error::Dataset(format!("{}: columns {:?}, expected {COLUMNS:?}", side.display(), sc.columns)));
+        }
+        if sc.samples != samples.len() {
+            return Err(Error::Dataset(format!(
+                "{}: has {} samples but its sidecar says {}",
+                path.display(),
+                samples.len(),
+                sc.samples
+            )));
+        }
+        sc.training.check().map_err(|e| Error::Dataset(format!("{}: training.{e}", side.display())))?;
+        let ds = Dataset { info: sc.training, samples };
+        ds.check().map_err(|e| Error::Dataset(format!("{}: {e}", path.display())))?;
+        Ok(ds)
+    }
+}
+
+/// Reads the samples of a CSV or NPY file (by extension), without the sidecar.
+pub fn read_samples(path: &Path) -> Result<Vec<[f64; 4]>> {
+    match DataFormat::from_path(path)? {
+        DataFormat::Csv => {
+            parse_csv(&crate::io::read_to_string(path)?).map_err(|e| Error::Dataset(format!("{}: {e}", path.display())))
+        }
+        DataFormat::Npy => {
+            let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+            npy::parse(&bytes).map_err(|e| Error::Dataset(format!("{}: {e}", path.display())))
+        }
+    }
+}
+
+/// Writes samples as CSV (header `e,v,de,dv`), atomically.
+pub fn write_csv(path: &Path, samples: &[[f64; 4]]) -> Result<()> {
+    crate::io::write_atomic(path, |w| {
+        writeln!(w, "{CSV_HEADER}")?;
+        for [e, v, de, dv] in samples {
+            writeln!(w, "{e:?},{v:?},{de:?},{dv:?}")?;
+        }
+        Ok(())
+    })
+}
+
+/// Parses CSV text with the header `e,v,de,dv`. Errors name the line and column.
+pub fn parse_csv(text: &str) -> std::result::Result<Vec<[f64; 4]>, String> {
+    let mut lines = text.lines().enumerate();
+    let header = loop {
+        match lines.next() {
+            None => return Err("empty file: expected the header `e,v,de,dv`".into()),
+            Some((_, l)) if l.trim().is_empty() => continue,
+            Some((n, l)) => break (n, l),
+        }
+    };
+    let names: Vec<&str> = header.1.trim().trim_start_matches('\u{feff}').split(',').map(str::trim).collect();
+    if names != COLUMNS {
+        return Err(format!("line {}: header is {:?}, expected `{CSV_HEADER}`", header.0 + 1, header.1.trim()));
+    }
+    let mut out = Vec::new();
+    for (n, line) in lines {
+        let line = line.trim();
+        if line.is_empty() {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').collect();
+        if fields.len() != 4 {
+            return Err(format!("line {}: {} fields, expected 4 ({CSV_HEADER})", n + 1, fields.len()));
+        }
+        let mut row = [0.0; 4];
+        for (c, f) in fields.iter().enumerate() {
+            let f = f.trim();
+            row[c] = f.parse().map_err(|_| format!("line {}, column {}: {f:?} is not a number", n + 1, COLUMNS[c]))?;
+        }
+        out.push(row);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_parser_reports_line_and_column() {
+        let err = parse_csv("e,v,de,dv\n1,2,3,4\n1,2,x,4\n").unwrap_err();
+        assert!(err.contains("line 3") && err.contains("column de"), "{err}");
+        let err = parse_csv("e,v,de\n").unwrap_err();
+        assert!(err.contains("header"), "{err}");
+        assert!(parse_csv("").unwrap_err().contains("empty"));
+        assert_eq!(parse_csv("e,v,de,dv\r\n1,2,3,4\r\n").unwrap(), vec![[1.0, 2.0, 3.0, 4.0]]);
+    }
+
+    #[test]
+    fn samples_follow_semi_implicit_euler() {
+        let mut info = GenerateSettings::for_stiffness(300.0).info(300.0);
+        info.stretches = vec![0.2];
+        info.steps = 50;
+        let ds = generate_one(&info).unwrap();
+        assert_eq!(ds.len(), 50);
+        assert_eq!(ds.samples[0][0], 0.2_f64 + 1.0 - 1.0);
+        assert_eq!(ds.samples[0][1], 0.0);
+        for w in ds.samples.windows(2) {
+            let [e, v, de, dv] = w[0];
+            // consecutive samples chain: the next input is this input plus its target
+            assert!((w[1][0] - (e + de)).abs() < 1e-15);
+            assert!((w[1][1] - (v + dv)).abs() < 1e-15);
+            let v1 = v + info.dt * (-info.stiffness * e - info.damping * v) / info.mass;
+            assert!((dv - (v1 - v)).abs() < 1e-12);
+            assert!((de - info.dt * v1).abs() < 1e-12);
+        }
+    }
+}
