@@ -162,11 +162,7 @@ fn model_with_another_dt_is_refused() {
     for assembly in Assembly::ALL {
         let err = Simulation::new(sys.clone(), assembly.stepper(exact_model(100.0, 1.0, 2.0 * dt)), dt).err().unwrap();
         match err {
-            Error::InvalidParameter { field, value, reason } => {
-                assert_eq!(field, "dt");
-                assert_eq!(value, dt.to_string());
-                assert!(reason.contains("0.02"), "{reason}");
-            }
+            Error::Model(msg) => assert!(msg.contains("0.02") && msg.contains("0.01"), "{msg}"),
             other => panic!("unexpected error {other}"),
         }
     }

@@ -62,7 +62,7 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        crate::learning::check_model_dt(self.model.frame().dt, dt)?;
+        crate::learning::check_dt(self.model.frame().dt, dt)?;
         self.dx.resize(system.len(), DVec3::ZERO);
         self.dv.resize(system.len(), DVec3::ZERO);
         Ok(())
