@@ -1,4 +1,5 @@
 //! Experiments: stiffness measurement, run comparison and the paper reproduction.
 
 pub mod compare;
+pub mod reproduce;
 pub mod stiffness;

@@ -1,0 +1,212 @@
+//! Figure 3: hanging cloths under gravity, reference beside learnt, and the per-particle
+//! difference on the large mesh. Drawn with plotters as 2D (x–y) projections of the grid.
+
+use super::report::{num, table, Block};
+use super::{plot, scene_system, train, Ctx, Section};
+use crate::error::{Error, Result};
+use crate::experiments::compare::{max_distance, rmse};
+use crate::stepper::{Assembly, Integrator, Stepper};
+use crate::system::System;
+use crate::Simulation;
+use glam::DVec3;
+
+/// Final positions after `steps`, or the step it diverged at.
+fn final_state(
+    sys: &System,
+    stepper: Box<dyn Stepper>,
+    dt: f64,
+    steps: u64,
+) -> Result<std::result::Result<Vec<DVec3>, u64>> {
+    let mut sim = Simulation::new(sys.clone(), stepper, dt)?;
+    match sim.run(steps) {
+        Ok(()) => Ok(Ok(sim.system.particles.position.clone())),
+        Err(Error::Diverged(d)) => Ok(Err(d.step)),
+        Err(e) => Err(e),
+    }
+}
+
+fn segments(sys: &System, x: &[DVec3]) -> Vec<((f64, f64), (f64, f64))> {
+    (0..sys.springs.len())
+        .map(|s| {
+            let (i, j) = (sys.springs.i[s] as usize, sys.springs.j[s] as usize);
+            ((x[i].x, x[i].y), (x[j].x, x[j].y))
+        })
+        .collect()
+}
+
+fn bounds(states: &[&[DVec3]]) -> (f64, f64, f64, f64) {
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for s in states {
+        for p in *s {
+            x0 = x0.min(p.x);
+            x1 = x1.max(p.x);
+            y0 = y0.min(p.y);
+            y1 = y1.max(p.y);
+        }
+    }
+    let pad = 0.05 * (x1 - x0).max(y1 - y0).max(1e-9);
+    (x0 - pad, x1 + pad, y0 - pad, y1 + pad)
+}
+
+fn sag(sys: &System, x: &[DVec3]) -> f64 {
+    if let crate::system::Topology::Grid { width, height } = sys.topology {
+        let p = (height - 1) * width + width / 2;
+        sys.particles.position[p].y - x[p].y
+    } else {
+        0.0
+    }
+}
+
+pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+    let cfg = ctx.cfg;
+    let f3 = &cfg.figure3;
+    let (dt, c) = (cfg.dt, f3.damping);
+    let scene = cfg.cloth.scene.as_str();
+    let fits = train(cfg, &f3.stiffness, dt, c)?;
+    let total = f3.stiffness.len() as u64 + 1;
+    let mut panels_data = Vec::new();
+    let mut md_rows = Vec::new();
+    for (i, (&k, fit)) in f3.stiffness.iter().zip(&fits).enumerate() {
+        let sys = scene_system(scene, k, c)?;
+        let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
+        let averaged = final_state(&sys, Assembly::Averaged.stepper(fit.clone()), dt, f3.steps)?;
+        let superposed = final_state(&sys, Assembly::Superposed.stepper(fit.clone()), dt, f3.steps)?;
+        let cell = |r: &std::result::Result<Vec<DVec3>, u64>| match r {
+            Ok(x) => num(sag(&sys, x), 5),
+            Err(s) => format!("diverged at step {}", s + 1),
+        };
+        let cmp = |r: &std::result::Result<Vec<DVec3>, u64>| match (&reference, r) {
+            (Ok(a), Ok(b)) => (format!("{:.3e}", rmse(a, b)), format!("{:.3e}", max_distance(a, b))),
+            _ => ("–".into(), "–".into()),
+        };
+        let (ra, ma) = cmp(&averaged);
+        let (rs, ms) = cmp(&superposed);
+        md_rows.push(vec![num(k, 4), cell(&reference), cell(&averaged), cell(&superposed), ra, ma, rs, ms]);
+        panels_data.push((k, sys, reference, averaged, superposed));
+        ctx.tick("figure3", i as u64 + 1, total);
+    }
+    let finals: Vec<&[DVec3]> = panels_data
+        .iter()
+        .flat_map(|(_, _, a, b, c)| [a, b, c])
+        .filter_map(|r| r.as_ref().ok().map(Vec::as_slice))
+        .collect();
+    let bb = bounds(&finals);
+    let mut charts = Vec::new();
+    for (k, sys, a, b, cc) in &panels_data {
+        for (name, r) in [("reference MSM", a), ("learnt, averaged", b), ("learnt, superposed", cc)] {
+            let (segs, pts, title) = match r {
+                Ok(x) => (segments(sys, x), x.iter().map(|p| (p.x, p.y)).collect(), format!("k = {k}: {name}")),
+                Err(s) => (vec![], vec![], format!("k = {k}: {name} (diverged at step {})", s + 1)),
+            };
+            charts.push(plot::MeshChart {
+                title,
+                segments: segs,
+                points: pts,
+                values: None,
+                value_label: String::new(),
+                bounds: bb,
+                value_max: 1.0,
+            });
+        }
+    }
+    let rows_n = panels_data.len() as u32;
+    plot::save(&plot::Panels { charts, cols: 3 }, ctx.out, "figure3", (3 * 300, 300 * rows_n))?;
+
+    // The large mesh: per-particle distance to the reference.
+    let k = f3.large_stiffness;
+    let big_fit = train(cfg, &[k], dt, c)?.remove(0);
+    let sys = scene_system(&f3.large_scene, k, c)?;
+    let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
+    let averaged = final_state(&sys, Assembly::Averaged.stepper(big_fit.clone()), dt, f3.steps)?;
+    let superposed = final_state(&sys, Assembly::Superposed.stepper(big_fit), dt, f3.steps)?;
+    ctx.tick("figure3", total, total);
+    let mut big_text = String::new();
+    let mut big_charts = Vec::new();
+    if let Ok(xr) = &reference {
+        let learnt: Vec<(&str, &std::result::Result<Vec<DVec3>, u64>)> =
+            vec![("averaged", &averaged), ("superposed", &superposed)];
+        let dists: Vec<Option<Vec<f64>>> = learnt
+            .iter()
+            .map(|(_, r)| r.as_ref().ok().map(|x| xr.iter().zip(x).map(|(a, b)| a.distance(*b)).collect()))
+            .collect();
+        let vmax = dists.iter().flatten().flatten().copied().fold(0.0, f64::max);
+        for ((name, r), d) in learnt.iter().zip(&dists) {
+            match (r, d) {
+                (Ok(x), Some(d)) => {
+                    let m = d.iter().copied().fold(0.0, f64::max);
+                    big_text.push_str(&format!(
+                        "{name}: max distance {m:.3e} m, RMSE {:.3e} m, bottom-centre sag {} m (reference {} m). ",
+                        rmse(xr, x),
+                        num(sag(&sys, x), 5),
+                        num(sag(&sys, xr), 5)
+                    ));
+                    let bb = bounds(&[xr.as_slice(), x.as_slice()]);
+                    big_charts.push(plot::MeshChart {
+                        title: format!("{}: learnt {name}, colour = |x_learnt − x_ref|", f3.large_scene),
+                        segments: segments(&sys, x),
+                        points: x.iter().map(|p| (p.x, p.y)).collect(),
+                        values: Some(d.clone()),
+                        value_label: "distance (m)".into(),
+                        bounds: bb,
+                        value_max: vmax,
+                    });
+                }
+                (Err(s), _) => big_text.push_str(&format!("{name}: diverged at step {}. ", s + 1)),
+                _ => {}
+            }
+        }
+    }
+    let mut blocks = vec![
+        Block::Heading("Figure 3: hanging cloths".into()),
+        Block::Para(format!(
+            "`{scene}` under gravity (−9.8 m/s²), top row pinned, c = {c} N·s/m (the hanging runs need damping to \
+             come to rest; the springs are trained at this damping), {} steps of Δt = {dt} s ({} s). Left: the \
+             reference; middle: the paper's averaged learnt cloth; right: the superposed learnt cloth. All panels \
+             share the same axes (m).",
+            f3.steps,
+            num(f3.steps as f64 * dt, 3)
+        )),
+        Block::Image {
+            stem: "figure3".into(),
+            caption: "Figure 3: final frames, reference | averaged | superposed, one row per k.".into(),
+        },
+        table(
+            &[
+                "k",
+                "sag ref (m)",
+                "sag averaged (m)",
+                "sag superposed (m)",
+                "RMSE avg (m)",
+                "max dist avg (m)",
+                "RMSE sup (m)",
+                "max dist sup (m)",
+            ],
+            md_rows,
+        ),
+        Block::Para(
+            "Sag = how far the centre particle of the lowest row has dropped. Under gravity every free particle is \
+             loaded, so the averaged cloth's interior (valence 8) also carries n-times larger effective loads and it \
+             hangs much lower than the reference: the softening of Table 3 seen directly. The superposed cloth \
+             coincides with the reference."
+                .into(),
+        ),
+    ];
+    if !big_charts.is_empty() {
+        let n = big_charts.len() as u32;
+        plot::save(&plot::Panels { charts: big_charts, cols: 2 }, ctx.out, "figure3_large", (560 * n, 520))?;
+        blocks.push(Block::Image {
+            stem: "figure3_large".into(),
+            caption: format!(
+                "Figure 3e: `{}` at k = {k}, final frame of the learnt cloth coloured by the per-particle distance to \
+                 the reference's final frame (same colour scale in both panels).",
+                f3.large_scene
+            ),
+        });
+    }
+    blocks.push(Block::Para(big_text));
+    Ok(Section {
+        title: "Figure 3".into(),
+        blocks,
+        files: vec!["figure3.png".into(), "figure3.svg".into(), "figure3_large.png".into(), "figure3_large.svg".into()],
+    })
+}

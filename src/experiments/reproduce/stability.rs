@@ -1,0 +1,381 @@
+//! Stability at high stiffness: a sweep of k × Δt on a hanging cloth for the reference
+//! integrators and both learnt assemblies, classified by the [`DivergenceGuard`].
+//!
+//! Theory drawn on the map: semi-implicit Euler on `ẍ = −K x` (unit masses) is stable iff
+//! `Δt √λ_max ≤ 2`, with `λ_max` the largest eigenvalue of the cloth's stiffness matrix at rest
+//! ([`stiffness_matrix_max_eigenvalue`], per unit k; `k_eff = λ_max k`, the stiffness a particle
+//! sees through all its springs). For the learnt steppers the prediction is the spectral radius
+//! of their own one-step map, linearised at rest by finite differences
+//! ([`linear_spectral_radius`]), and for one spring the 2×2 maps ([`spring_map`]).
+//!
+//! [`DivergenceGuard`]: crate::DivergenceGuard
+
+use super::report::{num, table, write_csv, write_json, Block};
+use super::{plot, scene_system, train, Ctx, Section};
+use crate::error::{Error, Result};
+use crate::learning::{LinearSpring, TrainingFrame};
+use crate::stepper::{Assembly, Integrator, Stepper};
+use crate::system::System;
+use crate::Simulation;
+use glam::DVec3;
+use nalgebra::{DMatrix, Matrix2};
+
+/// One row of `stability.csv`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Row {
+    /// Stepper name.
+    pub method: String,
+    /// Spring stiffness, N/m.
+    pub k: f64,
+    /// Time step, s.
+    pub dt: f64,
+    /// True when the run completed all steps within the guard.
+    pub stable: bool,
+    /// Steps completed before divergence (all steps when stable).
+    pub steps_completed: u64,
+    /// Spectral radius of the stepper's one-step map linearised at rest.
+    pub spectral_radius: f64,
+}
+
+/// Largest eigenvalue of the stiffness matrix of `sys` at rest per unit spring stiffness (free
+/// particles, unit masses), and the largest Gershgorin row sum (a valence-based bound).
+#[must_use]
+pub fn stiffness_matrix_max_eigenvalue(sys: &System) -> (f64, f64) {
+    let free: Vec<usize> = (0..sys.len()).filter(|&p| !sys.particles.is_pinned(p)).collect();
+    let mut index = vec![usize::MAX; sys.len()];
+    for (n, &p) in free.iter().enumerate() {
+        index[p] = n;
+    }
+    let n = 3 * free.len();
+    let mut k = DMatrix::<f64>::zeros(n, n);
+    let x = &sys.particles.position;
+    for s in 0..sys.springs.len() {
+        let (i, j) = (sys.springs.i[s] as usize, sys.springs.j[s] as usize);
+        let u = (x[i] - x[j]).normalize();
+        let uu = [u.x, u.y, u.z];
+        for a in 0..3 {
+            for b in 0..3 {
+                let v = uu[a] * uu[b] / sys.particles.mass[i].max(f64::MIN_POSITIVE);
+                if index[i] != usize::MAX {
+                    k[(3 * index[i] + a, 3 * index[i] + b)] += v;
+                }
+                if index[j] != usize::MAX {
+                    k[(3 * index[j] + a, 3 * index[j] + b)] += v;
+                }
+                if index[i] != usize::MAX && index[j] != usize::MAX {
+                    k[(3 * index[i] + a, 3 * index[j] + b)] -= v;
+                    k[(3 * index[j] + a, 3 * index[i] + b)] -= v;
+                }
+            }
+        }
+    }
+    let gersh = (0..n).map(|r| (0..n).map(|c| k[(r, c)].abs()).sum::<f64>()).fold(0.0, f64::max);
+    let lmax = k.symmetric_eigen().eigenvalues.iter().copied().fold(0.0, f64::max);
+    (lmax, gersh)
+}
+
+/// Spectral radius of `stepper`'s one-step map of `sys` linearised at its current state (no
+/// gravity, no loads), by forward differences.
+pub fn linear_spectral_radius(sys: &System, stepper: &mut dyn Stepper, dt: f64) -> Result<f64> {
+    let mut base = sys.clone();
+    base.gravity = DVec3::ZERO;
+    base.particles.external_force.fill(DVec3::ZERO);
+    base.particles.velocity.fill(DVec3::ZERO);
+    stepper.prepare(&base, dt)?;
+    let free: Vec<usize> = (0..base.len()).filter(|&p| !base.particles.is_pinned(p)).collect();
+    let n = 6 * free.len();
+    let gather = |s: &System| -> Vec<f64> {
+        let mut v = Vec::with_capacity(n);
+        for &p in &free {
+            v.extend_from_slice(&s.particles.position[p].to_array());
+            v.extend_from_slice(&s.particles.velocity[p].to_array());
+        }
+        v
+    };
+    let mut work = base.clone();
+    stepper.step(&mut work, dt);
+    let phi0 = gather(&work);
+    let h = 1e-7;
+    let mut jac = DMatrix::<f64>::zeros(n, n);
+    for col in 0..n {
+        let mut w = base.clone();
+        let (k, comp) = (col / 6, col % 6);
+        let p = free[k];
+        if comp < 3 {
+            w.particles.position[p][comp] += h;
+        } else {
+            w.particles.velocity[p][comp - 3] += h;
+        }
+        stepper.step(&mut w, dt);
+        let phi = gather(&w);
+        for row in 0..n {
+            jac[(row, col)] = (phi[row] - phi0[row]) / h;
+        }
+    }
+    if !jac.iter().all(|v| v.is_finite()) {
+        return Err(Error::invalid("stability", "spectral radius", "the linearised map is not finite"));
+    }
+    // A bounded Schur iteration: nalgebra's default iterates without limit.
+    let schur = nalgebra::linalg::Schur::try_new(jac, 1e-13, 20_000)
+        .ok_or_else(|| Error::invalid("stability", "spectral radius", "the Schur iteration did not converge"))?;
+    Ok(schur.complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max))
+}
+
+/// The one-step maps of a single spring (m = 1) on `(e, v)`: semi-implicit Euler, and the
+/// averaged learnt spring (external drift + exact learnt map), for `a = kΔt²`, `b = cΔt`.
+#[must_use]
+pub fn spring_map(averaged: bool, a: f64, b: f64, dt: f64) -> Matrix2<f64> {
+    let k = a / (dt * dt);
+    // Learnt map rows: Δe = −a e + dt(1−b) v, Δv = −kΔt e − b v.
+    let sie = Matrix2::new(1.0 - a, dt * (1.0 - b), -k * dt, 1.0 - b);
+    if averaged {
+        // e1 = e + dt v, then (e1, v) ↦ (e1 + Δe, v + Δv).
+        let drift = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let learnt_on = Matrix2::new(1.0 - a, dt * (1.0 - b), -k * dt, 1.0 - b);
+        learnt_on * drift
+    } else {
+        sie
+    }
+}
+
+/// Spectral radius of a 2×2 matrix.
+#[must_use]
+pub fn radius2(m: &Matrix2<f64>) -> f64 {
+    let tr = m.trace();
+    let det = m.determinant();
+    let disc = tr * tr / 4.0 - det;
+    if disc >= 0.0 {
+        (tr / 2.0 + disc.sqrt()).abs().max((tr / 2.0 - disc.sqrt()).abs())
+    } else {
+        det.abs().sqrt()
+    }
+}
+
+/// Largest `Δt √k` for which the single-spring map is stable (c = 0), by bisection.
+#[must_use]
+pub fn spring_bound(averaged: bool) -> f64 {
+    let dt = 0.01;
+    let (mut lo, mut hi) = (1e-6, 10.0_f64);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if radius2(&spring_map(averaged, mid * mid, 0.0, dt)) <= 1.0 + 1e-9 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// `v` rounded to `sig` significant digits.
+#[must_use]
+pub fn round_sig(v: f64, sig: i32) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let p = 10f64.powi(sig - 1 - v.abs().log10().floor() as i32);
+    (v * p).round() / p
+}
+
+pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+    let cfg = ctx.cfg;
+    let st = &cfg.stability;
+    let ks: Vec<f64> = cfg.stability_stiffness().into_iter().map(|k| round_sig(k, 6)).collect();
+    let methods = ["msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"];
+    let total = (ks.len() * st.dts.len()) as u64;
+    let mut done = 0;
+    let mut rows = Vec::new();
+    let mut analytic_used = 0usize;
+    let mut worst_fit = 0.0_f64;
+    for &dt in &st.dts {
+        for &k in &ks {
+            let sys = scene_system(&st.scene, k, st.damping)?;
+            let model: LinearSpring = match train(cfg, &[k], dt, st.damping) {
+                Ok(mut f) if f[0].spring.coefficients.iter().flatten().all(|v| v.is_finite()) => {
+                    worst_fit = worst_fit.max(super::fit_deviation(&f[0]));
+                    f.remove(0).into()
+                }
+                _ => {
+                    analytic_used += 1;
+                    LinearSpring::analytic(k, st.damping, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 })
+                }
+            };
+            for method in methods {
+                let mk = || -> Box<dyn Stepper> {
+                    match method {
+                        "msm-semi-implicit" => Integrator::SemiImplicitEuler.stepper(),
+                        "msm-explicit" => Integrator::ExplicitEuler.stepper(),
+                        "learnt-averaged" => Assembly::Averaged.stepper(model),
+                        _ => Assembly::Superposed.stepper(model),
+                    }
+                };
+                let mut sim = Simulation::new(sys.clone(), mk(), dt)?;
+                let (stable, steps) = match sim.run(st.steps) {
+                    Ok(()) => (true, st.steps),
+                    Err(Error::Diverged(d)) => (false, d.step),
+                    Err(e) => return Err(e),
+                };
+                let rho = linear_spectral_radius(&sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
+                rows.push(Row { method: method.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
+            }
+            done += 1;
+            ctx.tick("stability", done, total);
+        }
+    }
+    write_csv(
+        &ctx.out.join("stability.csv"),
+        &["method", "k", "dt", "stable", "steps_completed"],
+        &rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.method.clone(),
+                    format!("{}", r.k),
+                    format!("{}", r.dt),
+                    r.stable.to_string(),
+                    r.steps_completed.to_string(),
+                ]
+            })
+            .collect::<Vec<_>>(),
+    )?;
+    write_json(&ctx.out.join("stability.json"), &rows)?;
+
+    let probe = scene_system(&st.scene, 1.0, 0.0)?;
+    let (mu, gersh) = stiffness_matrix_max_eigenvalue(&probe);
+    let max_valence = (0..probe.len()).map(|p| probe.adjacency.valence(p)).max().unwrap_or(0);
+    let bound_k = |dt: f64| 4.0 / (mu * dt * dt);
+    let (dmin, dmax) = st.dts.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), &d| (a.min(d), b.max(d)));
+    let (lx0, lx1) = (ks[0].log10() - 0.3, ks[ks.len() - 1].log10() + 0.3);
+    let (ly0, ly1) = (dmin.log10() - 0.2, dmax.log10() + 0.2);
+    let curve: Vec<(f64, f64)> = (0..=60)
+        .map(|i| {
+            let ld = ly0 + (ly1 - ly0) * i as f64 / 60.0;
+            (bound_k(10f64.powf(ld)).log10(), ld)
+        })
+        .collect();
+    let charts: Vec<plot::ClassMap> = methods
+        .iter()
+        .map(|&m| plot::ClassMap {
+            title: m.into(),
+            x_label: "k (N/m)".into(),
+            y_label: "Δt (s)".into(),
+            points: rows.iter().filter(|r| r.method == m).map(|r| (r.k.log10(), r.dt.log10(), r.stable)).collect(),
+            curves: vec![plot::Series {
+                name: "semi-implicit bound Δt·√(λmax k) = 2".into(),
+                points: curve.clone(),
+                color: 0,
+                markers: false,
+            }],
+            x_range: (lx0, lx1),
+            y_range: (ly0, ly1),
+            log_x: true,
+            log_y: true,
+        })
+        .collect();
+    plot::save(&plot::Panels { charts, cols: 2 }, ctx.out, "stability", (1000, 800))?;
+
+    // Largest stable k per method and Δt; agreement with the linearised spectral radius.
+    let mut best_rows = Vec::new();
+    for &dt in &st.dts {
+        let mut row = vec![num(dt, 3), num(bound_k(dt), 4)];
+        for m in methods {
+            let best = rows.iter().filter(|r| r.method == m && r.dt == dt && r.stable).map(|r| r.k).fold(0.0, f64::max);
+            row.push(if best > 0.0 { num(best, 4) } else { "none".into() });
+        }
+        best_rows.push(row);
+    }
+    let agree = rows
+        .iter()
+        .filter(|r| r.spectral_radius.is_finite())
+        .filter(|r| (r.spectral_radius <= 1.0 + 1e-6) == r.stable)
+        .count();
+    let mut disagree: Vec<String> = rows
+        .iter()
+        .filter(|r| r.spectral_radius.is_finite() && (r.spectral_radius <= 1.0 + 1e-6) != r.stable)
+        .map(|r| {
+            format!(
+                "{} k = {} Δt = {} (ρ = {:.6}, {})",
+                r.method,
+                num(r.k, 3),
+                r.dt,
+                r.spectral_radius,
+                if r.stable { "stable" } else { "diverged" }
+            )
+        })
+        .collect();
+    disagree.truncate(8);
+    let (b_sie, b_avg) = (spring_bound(false), spring_bound(true));
+    let mut blocks = vec![
+        Block::Heading("Stability at high stiffness".into()),
+        Block::Para(format!(
+            "`{}` hanging under gravity, c = {} N·s/m, {} log-spaced k from {} to {} N/m × Δt ∈ {{{}}} s, {} steps per \
+             run, four steppers. A run is **diverged** when the divergence guard trips (non-finite state, a spring \
+             stretched beyond 10× its rest length, or a speed above 1e4 m/s). The learnt springs are trained per \
+             (k, Δt) from 1D data; where the 1D reference itself blows up (Δt√k > 2, the training data overflow) the \
+             exact semi-implicit coefficients are used instead, which is what a fit of finite data gives \
+             ({analytic_used} of {} cells; the fitted coefficients of the others deviate from the exact ones by at \
+             most {worst_fit:.1e} relative).",
+            st.scene,
+            st.damping,
+            ks.len(),
+            num(st.k_min, 3),
+            num(st.k_max, 3),
+            st.dts.iter().map(|d| num(*d, 3)).collect::<Vec<_>>().join(", "),
+            st.steps,
+            ks.len() * st.dts.len()
+        )),
+        Block::Image { stem: "stability".into(), caption: "Stability map: green = stable, red = diverged; blue line = the semi-implicit Euler bound Δt·√(k_eff/m) = 2 with k_eff = λmax·k from the cloth's stiffness matrix.".into() },
+        Block::Para(format!(
+            "k_eff: the largest eigenvalue of the linearised stiffness matrix of the cloth at rest (free particles, \
+             unit masses) is λmax = {mu:.4}·k (a valence-based Gershgorin bound gives {gersh:.4}·k; the largest \
+             valence is {max_valence}). So semi-implicit Euler needs k ≤ 4/(λmax Δt²)."
+        )),
+        table(&["Δt", "bound 4/(λmax Δt²)", "largest stable k: msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"], best_rows),
+        Block::Para(format!(
+            "Linear check: for every run we also computed the spectral radius ρ of the stepper's one-step map, \
+             linearised at rest by finite differences; ρ ≤ 1 predicts the outcome in {agree} of {} runs{}.",
+            rows.len(),
+            if disagree.is_empty() { String::new() } else { format!(" (exceptions: {})", disagree.join("; ")) }
+        )),
+        Block::Sub("Where the learnt model's extra stability comes from".into()),
+        Block::Para(format!(
+            "It is the averaging's softening, not the learning. For one spring (c = 0) the semi-implicit map is stable \
+             up to Δt√k = {b_sie:.4} and the averaged learnt map only up to Δt√k = {b_avg:.4} (= √2: the double drift \
+             makes a single learnt spring *less* stable than its reference). But a particle with n springs in the \
+             averaged assembly sees the mean of their terms, i.e. a stiffness k instead of the reference's n·k \
+             (k_eff), so its bound is Δt√k ≤ √2 against Δt√(n·k) ≤ 2 for the reference: the averaged cloth tolerates \
+             a k about n/2 times larger (about 4× for the interior valence 8). The same division by n makes the \
+             cloth n times too soft (Table 3, Figure 3), so the extra stability is bought with the wrong material: \
+             the averaged cloth at k behaves like a reference cloth at about k/n, which semi-implicit Euler also \
+             integrates stably. The superposed assembly reproduces semi-implicit Euler and has exactly its bound. \
+             Explicit Euler is unstable for an undamped oscillator at any Δt; with this small damping it diverges \
+             except at the smallest k·Δt²."
+        )),
+    ];
+    if analytic_used == 0 {
+        blocks.retain(|_| true);
+    }
+    Ok(Section {
+        title: "Stability".into(),
+        blocks,
+        files: vec!["stability.csv".into(), "stability.json".into(), "stability.png".into(), "stability.svg".into()],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::learning::SpringModel;
+
+    #[test]
+    fn single_spring_bounds() {
+        assert!((spring_bound(false) - 2.0).abs() < 1e-6);
+        assert!((spring_bound(true) - 2f64.sqrt()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn model_analytic_is_a_spring_model() {
+        let m = LinearSpring::analytic(10.0, 0.0, TrainingFrame { dt: 0.01, mass: 1.0, rest_length: 1.0 });
+        assert_eq!(m.frame().dt, 0.01);
+    }
+}

@@ -1,0 +1,331 @@
+//! Table 1: one learnt spring, and the (Δt, c) search that reproduces the paper's numbers.
+//!
+//! The averaged assembly moves the particle twice along its velocity each step (the external
+//! semi-implicit step, then the learnt Δe, which contains Δt v). For one spring with the exact
+//! map of (k, c) the fixed point under a load F is `e* = F/k (1 − cΔt/2 − kΔt²/2)`, so the
+//! measured stiffness is `k / (1 − cΔt/2 − kΔt²/2)` ([`averaged_fixed_point_stiffness`]).
+//! `1 − k/k_learnt = cΔt/2 + (Δt²/2) k` is linear in k: a line through the paper's Table 1
+//! gives Δt and c directly; the least-squares search below does the same with the real
+//! pipeline (training + measurement) at every grid point.
+
+use super::report::{num, opt, table, write_csv, write_json, Block};
+use super::{
+    averaged_fixed_point_stiffness, fit_deviation, measure, paper_value, plot, scene_system, train, Ctx, Section,
+};
+use super::{PAPER_K, PAPER_TABLE1};
+use crate::error::Result;
+use crate::stepper::{Assembly, Integrator};
+
+/// One row of `table1.csv`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Row {
+    /// Spring stiffness, N/m.
+    pub k: f64,
+    /// `msm`, `averaged` or `superposed`.
+    pub method: String,
+    /// Mean measured stiffness over the loads, N/m.
+    pub k_measured_mean: f64,
+    /// Population standard deviation over the loads, N/m.
+    pub k_measured_std: f64,
+    /// The paper's learnt k (averaged rows only).
+    pub paper_k_learnt: Option<f64>,
+}
+
+/// Relative RMS residual of the averaged learnt spring against the paper's Table 1 at (Δt, c).
+fn residual(ctx: &Ctx<'_, '_>, dt: f64, c: f64) -> Result<f64> {
+    let fits = train(ctx.cfg, &PAPER_K, dt, c)?;
+    let mut s = 0.0;
+    for (fit, (&k, &paper)) in fits.into_iter().zip(PAPER_K.iter().zip(&PAPER_TABLE1)) {
+        let sys = scene_system("spring1d", k, c)?;
+        let stats = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &ctx.cfg.search.forces)?;
+        s += (stats.mean / paper - 1.0).powi(2);
+    }
+    Ok((s / PAPER_K.len() as f64).sqrt())
+}
+
+/// Ordinary least squares line `y = a + b x`: `(a, b, r²)`.
+#[must_use]
+pub fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
+    let syy: f64 = y.iter().map(|b| (b - my) * (b - my)).sum();
+    let b = sxy / sxx;
+    let a = my - b * mx;
+    let r2 = if syy > 0.0 { sxy * sxy / (sxx * syy) } else { 1.0 };
+    (a, b, r2)
+}
+
+pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+    let cfg = ctx.cfg;
+    let sc = &cfg.search;
+    let label = "table1 search";
+    // Coarse grid.
+    let n = sc.grid;
+    let total = (n * n + sc.refine * 25) as u64;
+    let mut done = 0;
+    let dts: Vec<f64> = (0..n).map(|i| sc.dt_min + (sc.dt_max - sc.dt_min) * i as f64 / (n - 1) as f64).collect();
+    let cs: Vec<f64> = (0..n).map(|i| sc.c_min + (sc.c_max - sc.c_min) * i as f64 / (n - 1) as f64).collect();
+    let mut grid = vec![vec![0.0; n]; n];
+    let mut search_rows = Vec::new();
+    let mut best = (f64::INFINITY, 0.0, 0.0);
+    for (ic, &c) in cs.iter().enumerate() {
+        for (id, &dt) in dts.iter().enumerate() {
+            let r = residual(ctx, dt, c)?;
+            grid[ic][id] = r.log10();
+            search_rows.push(vec![format!("{dt}"), format!("{c}"), format!("{r:e}")]);
+            if r < best.0 {
+                best = (r, dt, c);
+            }
+            done += 1;
+            ctx.tick(label, done, total);
+        }
+    }
+    // Refinement: 5×5 grids around the best point, halving the box each round.
+    let (mut hd, mut hc) = ((sc.dt_max - sc.dt_min) / (n - 1) as f64, (sc.c_max - sc.c_min) / (n - 1) as f64);
+    for _ in 0..sc.refine {
+        let (_, bd, bc) = best;
+        for i in 0..5 {
+            for j in 0..5 {
+                let dt = bd + hd * (i as f64 - 2.0) / 2.0;
+                let c = (bc + hc * (j as f64 - 2.0) / 2.0).max(0.0);
+                if dt > 0.0 {
+                    let r = residual(ctx, dt, c)?;
+                    search_rows.push(vec![format!("{dt}"), format!("{c}"), format!("{r:e}")]);
+                    if r < best.0 {
+                        best = (r, dt, c);
+                    }
+                }
+                done += 1;
+                ctx.tick(label, done, total);
+            }
+        }
+        hd /= 2.0;
+        hc /= 2.0;
+    }
+    let (best_r, best_dt, best_c) = best;
+    write_csv(&ctx.out.join("table1_search.csv"), &["dt", "c", "rms_relative_residual"], &search_rows)?;
+    plot::save(
+        &plot::HeatMap {
+            title: "Table 1 search: log10 RMS relative residual vs paper".into(),
+            x_label: "Δt (s)".into(),
+            y_label: "c (N·s/m)".into(),
+            xs: dts.clone(),
+            ys: cs.clone(),
+            values: grid,
+            mark: Some((best_dt, best_c)),
+            value_label: "log10 resid.".into(),
+        },
+        ctx.out,
+        "table1_search",
+        (720, 520),
+    )?;
+
+    // The analytic line through the paper's table.
+    let y: Vec<f64> = PAPER_K.iter().zip(&PAPER_TABLE1).map(|(k, p)| 1.0 - k / p).collect();
+    let (a, b, r2) = line_fit(&PAPER_K, &y);
+    let line_dt = (2.0 * b).sqrt();
+    let line_c = 2.0 * a / line_dt;
+
+    // The table at the configured (rounded) defaults.
+    let (dt, c) = (cfg.dt, cfg.damping);
+    let fits = train(cfg, &cfg.stiffness, dt, c)?;
+    let mut rows = Vec::new();
+    let mut md_rows = Vec::new();
+    let label = "table1";
+    let total = cfg.stiffness.len() as u64;
+    for (i, (fit, &k)) in fits.into_iter().zip(&cfg.stiffness).enumerate() {
+        let sys = scene_system("spring1d", k, c)?;
+        let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
+        let dev = fit_deviation(&fit);
+        let learnt_k = fit.spring.stiffness();
+        let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let sup = measure(&sys, Assembly::Superposed.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let paper = paper_value(&PAPER_TABLE1, k);
+        for (method, s, p) in [("msm", &msm, None), ("averaged", &avg, paper), ("superposed", &sup, None)] {
+            rows.push(Row {
+                k,
+                method: method.into(),
+                k_measured_mean: s.mean,
+                k_measured_std: s.std,
+                paper_k_learnt: p,
+            });
+        }
+        let formula = averaged_fixed_point_stiffness(k, c, dt);
+        md_rows.push(vec![
+            num(k, 4),
+            num(learnt_k, 8),
+            format!("{dev:.1e}"),
+            num(msm.mean, 8),
+            num(avg.mean, 7),
+            format!("{:.1e}", avg.std),
+            num(formula, 7),
+            opt(paper, 7),
+            paper.map_or("–".into(), |p| format!("{:+.2} %", 100.0 * (avg.mean / p - 1.0))),
+            num(sup.mean, 9),
+            format!("{:.1e}", (sup.mean / k - 1.0).abs()),
+        ]);
+        ctx.tick(label, i as u64 + 1, total);
+    }
+    let csv_rows: Vec<Vec<String>> = rows
+        .iter()
+        .map(|r| {
+            vec![
+                format!("{}", r.k),
+                r.method.clone(),
+                format!("{}", r.k_measured_mean),
+                format!("{}", r.k_measured_std),
+                r.paper_k_learnt.map_or(String::new(), |p| format!("{p}")),
+            ]
+        })
+        .collect();
+    write_csv(
+        &ctx.out.join("table1.csv"),
+        &["k", "method", "k_measured_mean", "k_measured_std", "paper_k_learnt"],
+        &csv_rows,
+    )?;
+    write_json(&ctx.out.join("table1.json"), &rows)?;
+
+    // Excess chart: paper, ours, formula.
+    let excess = |method: &str| -> Vec<(f64, f64)> {
+        rows.iter().filter(|r| r.method == method).map(|r| (r.k, 100.0 * (r.k_measured_mean / r.k - 1.0))).collect()
+    };
+    let ks_fine: Vec<f64> = (0..=40).map(|i| 50.0 + 1000.0 * i as f64 / 40.0).collect();
+    plot::save(
+        &plot::LineChart {
+            title: "Table 1: excess of the learnt stiffness, (k_learnt/k − 1)".into(),
+            x_label: "k (N/m)".into(),
+            y_label: "excess (%)".into(),
+            series: vec![
+                plot::Series {
+                    name: "paper (Table 1)".into(),
+                    points: PAPER_K.iter().zip(&PAPER_TABLE1).map(|(k, p)| (*k, 100.0 * (p / k - 1.0))).collect(),
+                    color: 3,
+                    markers: true,
+                },
+                plot::Series { name: "ours, averaged".into(), points: excess("averaged"), color: 0, markers: true },
+                plot::Series {
+                    name: format!("formula, Δt = {dt}, c = {c}"),
+                    points: ks_fine
+                        .iter()
+                        .map(|&k| (k, 100.0 * (averaged_fixed_point_stiffness(k, c, dt) / k - 1.0)))
+                        .collect(),
+                    color: 7,
+                    markers: false,
+                },
+                plot::Series { name: "ours, superposed".into(), points: excess("superposed"), color: 2, markers: true },
+            ],
+            log_x: false,
+            log_y: false,
+        },
+        ctx.out,
+        "table1",
+        (720, 460),
+    )?;
+
+    let paper_err_1000 = 100.0 * (PAPER_TABLE1[4] / 1000.0 - 1.0);
+    let mut blocks = vec![
+        Block::Heading("Table 1: a single learnt spring".into()),
+        Block::Para(format!(
+            "The `spring1d` scene (m = 1, one spring to a fixed anchor), loads F = {} N, Δt = {dt} s, c = {c} N·s/m. \
+             **msm** is the reference semi-implicit Euler spring; **averaged** the paper's assembly of the learnt \
+             spring (for one spring the average is over one term); **superposed** ours. The fitted k (from the Δv \
+             row of the fit) and the largest coefficient deviation of the fit from the exact semi-implicit map are \
+             shown beside: the regression recovers the reference map to rounding, so every difference below comes \
+             from the assembly, not from the learning.",
+            cfg.forces.iter().map(|f| num(*f, 3)).collect::<Vec<_>>().join(", ")
+        )),
+        table(
+            &[
+                "k",
+                "fitted k",
+                "fit dev.",
+                "msm k",
+                "averaged k",
+                "σ",
+                "formula k/(1−cΔt/2−kΔt²/2)",
+                "paper k_REG",
+                "ours vs paper",
+                "superposed k",
+                "|sup/k − 1|",
+            ],
+            md_rows,
+        ),
+        Block::Image { stem: "table1".into(), caption: "Excess of the learnt stiffness over k: paper, ours (averaged), the fixed-point formula, and the superposed assembly (zero).".into() },
+        Block::Sub("Where the excess comes from".into()),
+        Block::Para(
+            "Each averaged step first applies the external force with a semi-implicit step, which moves the particle \
+             by Δt v, and then adds the learnt Δe, which was learnt from whole semi-implicit steps and so contains \
+             Δt v again. Solving for the fixed point of this map under a constant load F gives \
+             e* = F/k · (1 − cΔt/2 − kΔt²/2), i.e. k_learnt = k/(1 − cΔt/2 − kΔt²/2): stiffer than k, with an \
+             excess growing with k, which is the paper's Table 1. (The fixed point even has a non-zero velocity, \
+             v = kΔt e/(2 − cΔt) after the external step: the two drifts cancel against the learnt Δv.) The \
+             column `formula` is this expression; the measured averaged k agrees with it to the measurement \
+             tolerance."
+                .into(),
+        ),
+        Block::Sub("Which Δt and damping did the paper use?".into()),
+        Block::Para(format!(
+            "The paper states neither. Since 1 − k/k_learnt = cΔt/2 + (Δt²/2)·k, a straight line through the \
+             paper's five values gives slope Δt²/2 = {b:.4e} (Δt = {line_dt:.5} s) and intercept cΔt/2 = {a:.3e} \
+             (c = {line_c:.4} N·s/m), R² = {r2:.6}. The least-squares search with the real pipeline (at every grid \
+             point: train 5 springs at (Δt, c) from 1D data, measure the averaged spring at F = {} N, compare with \
+             the paper's 5 values; a {n}×{n} grid over Δt ∈ [{}, {}], c ∈ [{}, {}], then {} refinements of 5×5) \
+             finds the optimum **Δt = {best_dt:.5} s, c = {best_c:.4} N·s/m** with an RMS relative residual of \
+             **{:.2e}** (i.e. the paper's table is reproduced to {:.3} % RMS). The paper very likely used Δt = 0.01 s \
+             and (almost) no damping; the defaults of this report are the rounded values Δt = {} s and c = {} N·s/m.",
+            sc.forces.iter().map(|f| num(*f, 3)).collect::<Vec<_>>().join(", "),
+            sc.dt_min,
+            sc.dt_max,
+            sc.c_min,
+            sc.c_max,
+            sc.refine,
+            best_r,
+            100.0 * best_r,
+            cfg.dt,
+            cfg.damping
+        )),
+        table(
+            &["k", "paper k_REG", "formula at search optimum", "formula at defaults", "formula at line fit"],
+            PAPER_K
+                .iter()
+                .zip(&PAPER_TABLE1)
+                .map(|(&k, &p)| {
+                    vec![
+                        num(k, 4),
+                        num(p, 7),
+                        num(averaged_fixed_point_stiffness(k, best_c, best_dt), 7),
+                        num(averaged_fixed_point_stiffness(k, cfg.damping, cfg.dt), 7),
+                        num(averaged_fixed_point_stiffness(k, line_c, line_dt), 7),
+                    ]
+                })
+                .collect(),
+        ),
+        Block::Image { stem: "table1_search".into(), caption: "The (Δt, c) search: log10 of the RMS relative residual against the paper's Table 1 on the coarse grid; the cross marks the refined optimum (all points in table1_search.csv).".into() },
+        Block::Para(format!(
+            "**A contradiction in the paper:** its text says the relative error of the learnt model is \"less than \
+             0.06 % in the worst case\", but its own Table 1 shows k_REG = 1052.91 for k = 1000, a relative error \
+             of {paper_err_1000:.1} % (0.51 % at k = 100). The σ column is consistent with the paper's σ < 1e-4: the \
+             learnt spring is linear, so every load gives the same k."
+        )),
+    ];
+    blocks.push(Block::Para(
+        "The superposed assembly applies the free flight once and sums the spring terms; for one spring it is the \
+         reference semi-implicit step to rounding, and its measured k equals k (last column)."
+            .into(),
+    ));
+    Ok(Section {
+        title: "Table 1".into(),
+        blocks,
+        files: vec![
+            "table1.csv".into(),
+            "table1.json".into(),
+            "table1_search.csv".into(),
+            "table1.png".into(),
+            "table1.svg".into(),
+            "table1_search.png".into(),
+            "table1_search.svg".into(),
+        ],
+    })
+}
