@@ -21,7 +21,7 @@ pub struct ReproduceConfig {
     /// of the (Δt, c) search of Table 1 (the search itself runs every time and is reported).
     pub dt: f64,
     /// Spring damping c of Tables 1–3 and of the training data, N·s/m (mass 1 kg). Default
-    /// 0.01: the rounded optimum of the (Δt, c) search.
+    /// 0.03: the rounded optimum of the (Δt, c) search.
     pub damping: f64,
     /// Training data: initial stretches of the 1D trajectories, m. Default
     /// `[-0.5, -0.3, -0.1, 0.1, 0.3, 0.5]`.
@@ -70,7 +70,7 @@ pub struct ClothConfig {
     pub scene: String,
     /// Training stiffnesses of the calibration sweep, N/m: must span the training k the
     /// averaged cloth needs to reach the wanted stiffnesses (several times k). Default
-    /// `[500, 1000, 1500, 2000, 3000, 4000, 5000, 6000]`.
+    /// `[250, 500, 750, 1000, 1500, 2000, 3000, 4000, 5000]`.
     pub calibration_stiffness: Vec<f64>,
 }
 
@@ -117,7 +117,7 @@ impl Default for ReproduceConfig {
             stiffness: vec![100.0, 250.0, 500.0, 750.0, 1000.0],
             forces: (1..=10).map(|i| 5.0 * i as f64).collect(),
             dt: 0.01,
-            damping: 0.01,
+            damping: 0.03,
             train_stretches: vec![-0.5, -0.3, -0.1, 0.1, 0.3, 0.5],
             train_steps: 500,
             search: SearchConfig::default(),
@@ -139,7 +139,7 @@ impl Default for ClothConfig {
     fn default() -> Self {
         ClothConfig {
             scene: "paper-cloth-5".into(),
-            calibration_stiffness: vec![500.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 5000.0, 6000.0],
+            calibration_stiffness: vec![250.0, 500.0, 750.0, 1000.0, 1500.0, 2000.0, 3000.0, 4000.0, 5000.0],
         }
     }
 }

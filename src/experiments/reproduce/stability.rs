@@ -190,12 +190,18 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     for &dt in &st.dts {
         for &k in &ks {
             let sys = scene_system(&st.scene, k, st.damping)?;
-            let model: LinearSpring = match train(cfg, &[k], dt, st.damping) {
-                Ok(mut f) if f[0].spring.coefficients.iter().flatten().all(|v| v.is_finite()) => {
-                    worst_fit = worst_fit.max(super::fit_deviation(&f[0]));
-                    f.remove(0).into()
-                }
-                _ => {
+            // The fitted model where the 1D training data are usable (the fit then equals the
+            // exact map); the exact coefficients where the 1D reference itself diverges.
+            let fitted = train(cfg, &[k], dt, st.damping).ok().and_then(|mut f| {
+                let dev = super::fit_deviation(&f[0]);
+                (dev.is_finite() && dev < 1e-6).then(|| {
+                    worst_fit = worst_fit.max(dev);
+                    f.remove(0)
+                })
+            });
+            let model: LinearSpring = match fitted {
+                Some(f) => f.into(),
+                None => {
                     analytic_used += 1;
                     LinearSpring::analytic(k, st.damping, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 })
                 }
@@ -311,10 +317,11 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             "`{}` hanging under gravity, c = {} N·s/m, {} log-spaced k from {} to {} N/m × Δt ∈ {{{}}} s, {} steps per \
              run, four steppers. A run is **diverged** when the divergence guard trips (non-finite state, a spring \
              stretched beyond 10× its rest length, or a speed above 1e4 m/s). The learnt springs are trained per \
-             (k, Δt) from 1D data; where the 1D reference itself blows up (Δt√k > 2, the training data overflow) the \
-             exact semi-implicit coefficients are used instead, which is what a fit of finite data gives \
-             ({analytic_used} of {} cells; the fitted coefficients of the others deviate from the exact ones by at \
-             most {worst_fit:.1e} relative).",
+             (k, Δt) from 1D data. Where the 1D reference itself diverges (Δt√k near or above 2) the training \
+             data are useless (the fit deviates from the exact map by more than 1e-6 relative, or overflows): there \
+             no learnt spring can be trained at all, and we use the exact semi-implicit coefficients instead, to ask \
+             whether the assembly would be stable if it could ({analytic_used} of {} cells; in the other cells the \
+             fitted coefficients deviate from the exact ones by at most {worst_fit:.1e} relative).",
             st.scene,
             st.damping,
             ks.len(),
@@ -349,7 +356,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              the averaged cloth at k behaves like a reference cloth at about k/n, which semi-implicit Euler also \
              integrates stably. The superposed assembly reproduces semi-implicit Euler and has exactly its bound. \
              Explicit Euler is unstable for an undamped oscillator at any Δt; with this small damping it diverges \
-             except at the smallest k·Δt²."
+             except at the smallest k·Δt² (c = 1 N·s/m here)."
         )),
     ];
     if analytic_used == 0 {

@@ -46,14 +46,25 @@ fn residual(ctx: &Ctx<'_, '_>, dt: f64, c: f64) -> Result<f64> {
 /// Ordinary least squares line `y = a + b x`: `(a, b, r²)`.
 #[must_use]
 pub fn line_fit(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
-    let n = x.len() as f64;
-    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
-    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
-    let sxx: f64 = x.iter().map(|a| (a - mx) * (a - mx)).sum();
-    let syy: f64 = y.iter().map(|b| (b - my) * (b - my)).sum();
+    weighted_line_fit(x, y, &vec![1.0; x.len()])
+}
+
+/// Weighted least squares line `y = a + b x` (minimises `Σ w (y − a − b x)²`): `(a, b, r²)`,
+/// with the (unweighted) coefficient of determination `1 − SS_res/SS_tot`.
+#[must_use]
+pub fn weighted_line_fit(x: &[f64], y: &[f64], w: &[f64]) -> (f64, f64, f64) {
+    let sw: f64 = w.iter().sum();
+    let mx = x.iter().zip(w).map(|(a, w)| a * w).sum::<f64>() / sw;
+    let my = y.iter().zip(w).map(|(a, w)| a * w).sum::<f64>() / sw;
+    let sxy: f64 = x.iter().zip(y).zip(w).map(|((a, b), w)| w * (a - mx) * (b - my)).sum();
+    let sxx: f64 = x.iter().zip(w).map(|(a, w)| w * (a - mx) * (a - mx)).sum();
     let b = sxy / sxx;
     let a = my - b * mx;
-    let r2 = if syy > 0.0 { sxy * sxy / (sxx * syy) } else { 1.0 };
+    let n = y.len() as f64;
+    let ybar = y.iter().sum::<f64>() / n;
+    let ss_tot: f64 = y.iter().map(|v| (v - ybar) * (v - ybar)).sum();
+    let ss_res: f64 = x.iter().zip(y).map(|(xi, yi)| (yi - a - b * xi).powi(2)).sum();
+    let r2 = if ss_tot > 0.0 { 1.0 - ss_res / ss_tot } else { 1.0 };
     (a, b, r2)
 }
 

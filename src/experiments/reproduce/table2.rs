@@ -151,10 +151,10 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              so the averaging halves their spring terms; with a load on the end node only, which has one spring, the \
              steady state is that of a reference rope with the same load (each interior node is balanced by the mean \
              of two equal and opposite tensions, whatever the divisor), so the rope keeps nearly the single-spring \
-             value and only the Δt-dependent drift terms change. The paper's rows for 5 and 10 nodes differ from \
-             ours by up to a few per cent and do not follow a monotone trend in the rope length; with the paper's \
-             unknown masses, rest lengths and measurement procedure we cannot tell why. The superposed rope measures \
-             k to rounding for every length.",
+             value and only the Δt-dependent drift terms change; in our runs the excess shrinks as the rope grows. \
+             The paper's excess instead grows with the rope length at k = 100 (0.5, 1.6, 4.0 %) and is not monotone \
+             at k = 1000 (5.3, 2.8, 4.5 %); with the paper's masses, rest lengths and measurement procedure unknown \
+             we cannot tell why. The superposed rope measures k to rounding for every length.",
             ratios.join(", ")
         )),
         Block::Image {

@@ -11,7 +11,7 @@
 //! runs the reference with valence-scaled loads to check this prediction numerically.
 
 use super::report::{num, opt, table, write_csv, write_json, Block};
-use super::table1::line_fit;
+use super::table1::{line_fit, weighted_line_fit};
 use super::{measure, paper_value, scene_system, train, Ctx, Section, PAPER_K, PAPER_TABLE3_MSM, PAPER_TABLE3_REG};
 use crate::error::Result;
 use crate::stepper::{Assembly, Integrator, SemiImplicitEuler, Stepper};
@@ -116,6 +116,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let mut k_msm_of = Vec::new();
     let mut avg_ratio = Vec::new();
     let mut sup_worst = 0.0_f64;
+    let mut worst_valence = 0.0_f64;
     for (&k, fit) in cfg.stiffness.iter().zip(&fits) {
         let sys = scene_system(scene, k, c)?;
         let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
@@ -151,6 +152,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             num(sup.mean, 8),
             format!("{:.1e}", (sup.mean / msm.mean - 1.0).abs()),
         ]);
+        worst_valence = worst_valence.max((avg.mean / val.mean - 1.0).abs());
         valence_rows.push(vec![
             num(k, 4),
             format!("{:.4}", avg.mean / msm.mean),
@@ -194,7 +196,8 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     }
     let xs: Vec<f64> = cal_rows.iter().map(|r| r.k_cloth_averaged).collect();
     let ys: Vec<f64> = cal_rows.iter().map(|r| r.k_train).collect();
-    let (b0, b1, r2) = line_fit(&xs, &ys);
+    let weights: Vec<f64> = ys.iter().map(|y| 1.0 / (y * y)).collect();
+    let (b0, b1, r2) = weighted_line_fit(&xs, &ys, &weights);
     // Checks: train at the calibrated k for each wanted stiffness k_msm(k).
     let wanted_train: Vec<f64> = k_msm_of.iter().map(|&t| b0 + b1 * t).collect();
     let check_fits = train(cfg, &wanted_train, dt, c)?;
@@ -288,17 +291,17 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 .into(),
         ),
         table(&["k", "averaged / msm", "msm with valence-scaled loads / msm", "averaged vs valence prediction", "softening factor msm/averaged"], valence_rows),
-        Block::Para(
-            "The valence prediction explains the softening to within a few per cent; the rest is the Δt-dependent \
+        Block::Para(format!(
+            "The valence prediction explains the softening to within {:.2} %; the rest is the Δt-dependent \
              double-drift excess of Table 1, which makes the learnt spring itself slightly stiffer. The paper's \
              Section 6 attributes the softening to the averaging as well, but the softening is caused by the \
-             particles that carry the load (the bottom row), not by the interior particles with 8 springs."
-                .into(),
-        ),
+             particles that carry the load (the bottom row), not by the interior particles with 8 springs.",
+            100.0 * worst_valence
+        )),
         Block::Sub("Calibration (Section 5)".into()),
         Block::Para(format!(
             "We train springs at k_train ∈ {{{}}}, measure the averaged cloth's stiffness K, and fit the linear map \
-             from wanted cloth stiffness to training stiffness: **k_train = {b1:.5} · K_wanted {} {:.4}** (R² = \
+             from wanted cloth stiffness to training stiffness by least squares on relative residuals: **k_train = {b1:.5} · K_wanted {} {:.4}** (R² = \
              {r2:.7}). Then, for each wanted stiffness (our reference cloth's k_MSM), we train a spring at the \
              calibrated k_train from 1D data and measure the averaged cloth again:",
             cal_ks.iter().map(|k| num(*k, 5)).collect::<Vec<_>>().join(", "),
@@ -308,7 +311,8 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         table(&["k", "wanted K (= k_MSM)", "calibrated k_train", "averaged cloth K", "error"], check_md),
         Block::Para(format!(
             "Worst calibration error: **{:.3} %**. The calibration works because the averaged cloth's stiffness is \
-             nearly linear in the training k; the small curvature comes from the kΔt² term of the double drift.",
+             nearly linear in the training k; the small curvature comes from the geometric nonlinearity at the \
+             larger strains of the soft springs and from the kΔt² term of the double drift.",
             100.0 * worst_cal
         )),
         Block::Para(format!(
