@@ -86,6 +86,10 @@ pub enum Error {
     #[error("fit failed: {0}")]
     Fit(String),
 
+    /// An exporter (renderer, encoder) failed for a reason that is not an input error.
+    #[error("export failed: {0}")]
+    Export(String),
+
     /// A stiffness measurement did not reach a steady state.
     #[error("did not settle within {steps} steps (last change {change:.3e}, tolerance {tolerance:.1e})")]
     NotSettled { steps: u64, change: f64, tolerance: f64 },
