@@ -4,6 +4,7 @@
 
 mod bench;
 mod compare;
+pub mod export_args;
 mod fit;
 mod generate;
 mod measure;

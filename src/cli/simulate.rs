@@ -36,6 +36,8 @@ pub struct Args {
     /// Write the trajectory as CSV (`frame,particle,x,y,z`).
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
+    #[command(flatten)]
+    export: crate::cli::export_args::ExportArgs,
 }
 
 /// Runs `regcloth simulate`.
@@ -97,5 +99,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(path) = &args.out {
         println!("trajectory       {}", path.display());
     }
+    args.export.write(&[(spec.name.as_str(), &trajectory)])?;
     Ok(())
 }

@@ -12,6 +12,10 @@
 //!   per-particle colouring (stretch, speed, distance; viridis).
 
 pub mod font;
+pub mod gif;
+pub mod glb;
 pub mod mesh;
+pub mod obj;
 pub mod render;
 pub mod scalars;
+pub mod viewer;

@@ -605,15 +605,18 @@ fn draw_text_overlay(
             root.draw(&Text::new(settings.color_label.clone(), (lx, (title_h as f64 + fs * 0.9) as i32), label_style))
                 .map_err(|e| e.to_string())?;
             let span = crange.1 - crange.0;
-            let tick_x = (bar_x1 + (fs * 0.3) as u32) as i32;
+            let tick_x = (bar_x1 + (fs * 0.6) as u32) as i32;
             for k in 0..=4 {
                 let f = f64::from(k) / 4.0;
                 let v = crange.0 + span * f;
                 let y = bar_y1 as f64 - 1.0 - f * f64::from(bar_y1 - bar_y0 - 1);
                 let style = font(small).pos(Pos::new(HPos::Left, VPos::Center));
                 root.draw(&Text::new(format_tick(v, span), (tick_x, y as i32), style)).map_err(|e| e.to_string())?;
-                root.draw(&PathElement::new(vec![(bar_x1 as i32, y as i32), (tick_x - 2, y as i32)], ink))
-                    .map_err(|e| e.to_string())?;
+                root.draw(&PathElement::new(
+                    vec![(bar_x1 as i32, y as i32), (bar_x1 as i32 + (fs * 0.3) as i32, y as i32)],
+                    ink,
+                ))
+                .map_err(|e| e.to_string())?;
             }
         }
         root.present().map_err(|e| e.to_string())?;
