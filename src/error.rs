@@ -55,12 +55,8 @@ pub enum Error {
     InvalidParameter { field: String, value: String, reason: String },
 
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
 
     /// A scene or configuration file is not valid TOML or has unknown or missing keys.
     #[error("{path}: {message}")]
@@ -102,6 +98,6 @@ impl Error {
 
     /// An [`Error::Io`] for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io { path: path.into(), error: source }
     }
 }

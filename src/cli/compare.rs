@@ -1,10 +1,76 @@
-//! Not built yet: see the issue that owns this subcommand.
+//! `regcloth compare SCENE --model MODEL`: the reference MSM and a learnt model side by side.
 
-/// Arguments.
+use crate::cli::progress::Progress;
+use crate::cli::scene_args::SceneArgs;
+use crate::cli::stepper_args::load_model;
+use regcloth::experiments::compare::{compare, Comparison, RMSE_STEPS};
+use regcloth::stepper::{Assembly, Integrator};
+
+/// Arguments of `regcloth compare`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// The learnt spring: a model file from `regcloth fit`, or `exact`.
+    #[arg(long, value_name = "MODEL.json|exact")]
+    model: String,
+    /// How the learnt spring is assembled.
+    #[arg(long, default_value = "superposed")]
+    assembly: Assembly,
+    /// The reference integrator.
+    #[arg(long, default_value = "semi-implicit-euler")]
+    reference: Integrator,
+    /// Frames to run (default: enough for 1000 steps, at least the scene's frames).
+    #[arg(long)]
+    frames: Option<usize>,
+    /// Print the comparison as JSON.
+    #[arg(long)]
+    json: bool,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not built yet")
+/// Runs `regcloth compare`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (spec, system) = args.scene.load()?;
+    let model = load_model(&args.model, &system, spec.dt)?;
+    let frames = args.frames.unwrap_or_else(|| spec.frames.max(1000usize.div_ceil(spec.substeps)));
+    let mut progress = Progress::new("compare", frames as u64);
+    let (cmp, _reference, _learnt) = compare(
+        &system,
+        args.reference.stepper(),
+        args.assembly.stepper(model),
+        spec.dt,
+        frames,
+        spec.substeps,
+        |f| progress.set(f as u64),
+    )?;
+    progress.finish();
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&cmp)?);
+    } else {
+        print_table(&spec.name, &cmp);
+    }
+    Ok(())
+}
+
+fn print_table(scene: &str, c: &Comparison) {
+    println!("scene {scene}: {} (reference) vs {}, {} steps", c.reference, c.candidate, c.steps);
+    println!("{:<28} {:>14}", "metric", "value");
+    for step in RMSE_STEPS {
+        match c.rollout_rmse.iter().find(|(s, _)| *s == step) {
+            Some((_, r)) => println!("{:<28} {:>14.6e}", format!("rollout RMSE @ step {step}"), r),
+            None => println!("{:<28} {:>14}", format!("rollout RMSE @ step {step}"), "-"),
+        }
+    }
+    println!("{:<28} {:>14.6e}  (step {})", "max deviation", c.max_deviation, c.max_deviation_step);
+    println!("{:<28} {:>14.6e}", "final-frame RMSE", c.final_rmse);
+    println!("{:<28} {:>14.6e}", "final-frame max distance", c.final_max_distance);
+    for (name, e) in [("reference", &c.reference_energy), ("learnt", &c.candidate_energy)] {
+        println!(
+            "{:<28} {:>14.6e}  (kinetic {:.6e}, potential {:.6e})",
+            format!("{name} total energy"),
+            e.total(),
+            e.kinetic,
+            e.potential()
+        );
+    }
 }

@@ -1,10 +1,76 @@
-//! Not built yet: see the issue that owns this subcommand.
+//! `regcloth measure SCENE`: the stiffness of a rope or cloth under a stepper.
 
-/// Arguments.
+use crate::cli::scene_args::SceneArgs;
+use crate::cli::stepper_args::StepperArgs;
+use regcloth::experiments::stiffness::{measure, Settle, StiffnessSettings};
+
+/// Arguments of `regcloth measure`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[command(flatten)]
+    stepper: StepperArgs,
+    /// Loads F, N (comma-separated; default the paper's 5,10,...,50).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    forces: Option<Vec<f64>>,
+    /// How the steady state is found: `newton` (fixed point of the step map, verified by
+    /// stepping) or `run` (step until the per-step change is below the tolerance).
+    #[arg(long, default_value = "newton", value_parser = parse_settle)]
+    settle: Settle,
+    /// Steady-state tolerance, relative to the mean rest length.
+    #[arg(long, default_value_t = 1e-11)]
+    tolerance: f64,
+    /// Step limit of `--settle run`.
+    #[arg(long, default_value_t = 2_000_000)]
+    max_steps: u64,
+    /// Print the result as JSON.
+    #[arg(long)]
+    json: bool,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not built yet")
+fn parse_settle(s: &str) -> Result<Settle, String> {
+    match s {
+        "newton" => Ok(Settle::Newton),
+        "run" => Ok(Settle::Run),
+        _ => Err(format!("'{s}' is not a settle method: expected newton or run")),
+    }
+}
+
+/// Runs `regcloth measure`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (spec, system) = args.scene.load()?;
+    let mut settings = StiffnessSettings {
+        settle: args.settle,
+        tolerance: args.tolerance,
+        max_steps: args.max_steps,
+        ..StiffnessSettings::default()
+    };
+    if let Some(f) = args.forces {
+        settings.forces = f;
+    }
+    settings.check()?;
+    let mut stepper = args.stepper.stepper(&system, spec.dt)?;
+    let stats = measure(&system, stepper.as_mut(), spec.dt, &settings)?;
+    if args.json {
+        let out = serde_json::json!({
+            "scene": spec.name,
+            "stepper": stepper.name(),
+            "dt": spec.dt,
+            "forces": stats.forces,
+            "stiffness": stats.stiffness,
+            "mean": stats.mean,
+            "std": stats.std,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+        return Ok(());
+    }
+    println!("scene {} with {}, dt = {} s", spec.name, stepper.name(), spec.dt);
+    println!("{:>10} {:>16}", "force (N)", "k (N/m)");
+    for (f, k) in stats.forces.iter().zip(&stats.stiffness) {
+        println!("{f:>10} {k:>16.6}");
+    }
+    println!("{:>10} {:>16.6}", "mean", stats.mean);
+    println!("{:>10} {:>16.3e}", "std", stats.std);
+    Ok(())
 }

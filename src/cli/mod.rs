@@ -10,8 +10,10 @@ mod measure;
 mod progress;
 mod render;
 mod reproduce;
+mod scene_args;
 mod scenes;
 mod simulate;
+mod stepper_args;
 mod view;
 
 use clap::{Parser, Subcommand};

@@ -1,8 +1,8 @@
 //! `regcloth simulate SCENE`: run a scene and print a summary.
 
 use crate::cli::progress::Progress;
+use crate::cli::stepper_args::StepperArgs;
 use anyhow::Context;
-use regcloth::stepper::Integrator;
 use regcloth::{scene, Simulation};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -30,9 +30,8 @@ pub struct Args {
     /// Override the damping of every spring, N·s/m.
     #[arg(long)]
     damping: Option<f64>,
-    /// Physics integrator.
-    #[arg(long, default_value = "semi-implicit-euler")]
-    integrator: Integrator,
+    #[command(flatten)]
+    stepper: StepperArgs,
     /// Write the trajectory as CSV (`frame,particle,x,y,z`).
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
@@ -60,7 +59,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         (None, None) => spec.frames,
     };
-    let mut sim = Simulation::new(system, args.integrator.stepper(), spec.dt)?;
+    let stepper = args.stepper.stepper(&system, spec.dt)?;
+    let mut sim = Simulation::new(system, stepper, spec.dt)?;
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
     let result = sim.record(frames, spec.substeps, |f| progress.set(f as u64));
