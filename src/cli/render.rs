@@ -64,7 +64,7 @@ impl SourceArgs {
                 (Some(text), _) => {
                     parse_topology(text, t.particles).with_context(|| format!("for {}", path.display()))?
                 }
-                (None, Some((_, first))) if first.particles == t.particles => first.topology.clone(),
+                (None, Some((_, first))) if first.particles == t.particles => first.topology,
                 (None, _) => {
                     let topo = infer_topology(t.frame(0));
                     eprintln!("{}: topology {topo:?} (inferred; set --topology to override)", path.display());
