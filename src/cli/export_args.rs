@@ -176,7 +176,8 @@ impl ExportArgs {
             }
             regcloth::io::write_bytes_atomic(path, &bytes)
                 .with_context(|| format!("writing --gif {}", path.display()))?;
-            println!("gif              {} ({} frames at {} fps)", path.display(), frames.len(), self.fps);
+            let shown = gif::frame_interval(&frames, dt, self.fps);
+            println!("gif              {} ({} frames, {:.3} s each)", path.display(), frames.len(), shown);
         }
         if let Some(dir) = &self.obj {
             let mut written = 0;

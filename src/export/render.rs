@@ -449,7 +449,9 @@ fn raster_triangle(
         let (a, b) = (v[(k + 1) % 3], v[(k + 2) % 3]);
         ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt()
     });
-    let draw_wire: [bool; 3] = std::array::from_fn(|k| k != diag_opposite && opp_len[k] >= wire_px);
+    // Grid lines only where both grid edges of the triangle are long enough to read.
+    let grid_edges_long = (0..3).filter(|&k| k != diag_opposite).all(|k| opp_len[k] >= wire_px);
+    let draw_wire: [bool; 3] = std::array::from_fn(|k| k != diag_opposite && grid_edges_long);
     let line_half = 0.6 * settings.supersample as f64;
 
     let xmin = v.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
