@@ -27,27 +27,42 @@ fn run(integrator: Integrator, frames: usize) -> Trajectory {
     sim.record(frames, spec.substeps, |_| {}).unwrap()
 }
 
+/// A headless chromium command for `url`, with a fresh profile.
+fn chromium_cmd(chromium: &Path, profile: &Path) -> Command {
+    let mut cmd = Command::new(chromium);
+    cmd.args([
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--enable-unsafe-swiftshader",
+        "--use-angle=swiftshader",
+        "--disable-background-networking",
+        "--no-first-run",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        "--window-size=800,600",
+        "--virtual-time-budget=5000",
+    ])
+    .arg(format!("--user-data-dir={}", profile.display()));
+    cmd
+}
+
+/// The DOM of `page#frame=N` after its scripts ran.
+fn dump_dom(chromium: &Path, page: &Path, frame: usize) -> String {
+    let profile = tempfile::tempdir().unwrap();
+    let url = format!("file://{}#frame={frame}", page.display());
+    let out = chromium_cmd(chromium, profile.path()).arg("--dump-dom").arg(&url).output().expect("chromium runs");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Screenshots `page#frame=N` at 800 × 600.
 fn screenshot(chromium: &Path, page: &Path, frame: usize, dir: &Path) -> RgbImage {
     let shot = dir.join(format!("shot-{frame}.png"));
     let profile = tempfile::tempdir().unwrap();
     let url = format!("file://{}#frame={frame}", page.display());
-    let out = Command::new(chromium)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--enable-unsafe-swiftshader",
-            "--use-angle=swiftshader",
-            "--disable-background-networking",
-            "--no-first-run",
-            "--disable-component-update",
-            "--disable-sync",
-            "--hide-scrollbars",
-        ])
-        .arg(format!("--user-data-dir={}", profile.path().display()))
+    let out = chromium_cmd(chromium, profile.path())
         .arg(format!("--screenshot={}", shot.display()))
-        .args(["--window-size=800,600", "--virtual-time-budget=5000"])
         .arg(&url)
         .output()
         .expect("chromium runs");
@@ -78,6 +93,11 @@ fn viewer_renders_in_headless_chromium() {
     let page = dir.path().join("viewer.html");
     write_html(&page, &ViewerSettings::default(), &[("semi-implicit", &a), ("explicit", &b)]).unwrap();
     let last = a.frames() - 1;
+    // The script ran to the end: the page reports the frame asked for in the URL, and the
+    // scrubber moved there.
+    let dom = dump_dom(&chromium, &page, last);
+    assert!(dom.contains(&format!("data-frame=\"{last}\"")), "the viewer did not show frame {last}:\n{dom:.2000}");
+    assert!(dom.contains("<div id=\"error\"></div>"), "the viewer reported an error (no WebGL?)");
     let first = screenshot(&chromium, &page, 0, dir.path());
     let end = screenshot(&chromium, &page, last, dir.path());
     assert_eq!(first.dimensions(), (800, 600));
