@@ -206,7 +206,7 @@
     var az = cam.az * Math.PI / 180, el = cam.el * Math.PI / 180, fov = 30 * Math.PI / 180;
     var dir = [Math.cos(el) * Math.sin(az), Math.sin(el), Math.cos(el) * Math.cos(az)];
     var fit = aspect < 1 ? 1 / aspect : 1;
-    var dist = radius / Math.sin(fov / 2) * cam.zoom * Math.min(fit, 3) * 1.02;
+    var dist = radius / Math.sin(fov / 2) * cam.zoom * Math.min(fit, 3) * 1.1;
     var eye = [center[0] + dir[0] * dist, center[1] + dir[1] * dist, center[2] + dir[2] * dist];
     var f = norm(sub(center, eye)), r = norm(cross(f, [0, 1, 0])), u = cross(r, f);
     var near = Math.max(dist - 2 * radius, dist * 0.01), far = dist + 2 * radius;
