@@ -301,3 +301,26 @@ fn cli_render_writes_every_output() {
     assert!(err.contains("topology") && err.contains("16 particles"), "{err}");
     assert!(!out("b.png").exists());
 }
+
+#[test]
+fn cli_simulate_exports() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("s.png");
+    let glb = dir.path().join("s.glb");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_regcloth"))
+        .args(["simulate", "paper-cloth-5", "--frames", "3", "--color-by", "stretch", "--camera", "-20,10"])
+        .args(["--png", png.to_str().unwrap(), "--glb", glb.to_str().unwrap(), "--size", "160x120"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(image::open(&png).unwrap().width(), 160);
+    let (doc, _) = parse_glb(&std::fs::read(&glb).unwrap());
+    assert_eq!(doc["meshes"][0]["primitives"][0]["targets"].as_array().unwrap().len(), 3);
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_regcloth"))
+        .args(["simulate", "paper-cloth-5", "--frames", "3", "--color-by", "distance", "--png"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("needs two runs"));
+}
