@@ -156,7 +156,10 @@ pub fn render_gif(
             .map_err(|e| Error::Export(format!("GIF encoder: {e}")))?;
         enc.set_repeat(::gif::Repeat::Infinite).map_err(|e| Error::Export(format!("GIF encoder: {e}")))?;
         let delay = delay_centiseconds(frame_interval(&frames, dt, anim.fps));
-        for (i, &f) in frames.iter().enumerate() {
+        // Frames are rendered and quantised in parallel batches (each frame on its own, so the
+        // bytes do not depend on the thread count) and written in order.
+        let (w, h) = (settings.width as u16, settings.height as u16);
+        let render_one = |i: usize, f: usize| -> Result<::gif::Frame<'static>> {
             let titles: Vec<String> = runs.iter().map(|(label, t)| title(label, t, clamp_frame(t, f))).collect();
             let panels: Vec<Panel<'_>> = runs
                 .iter()
@@ -169,11 +172,22 @@ pub fn render_gif(
                 })
                 .collect();
             let img = render_panels(&settings, &panels)?;
-            let mut frame =
-                ::gif::Frame::from_rgb_speed(settings.width as u16, settings.height as u16, img.as_raw(), 10);
+            let mut frame = ::gif::Frame::from_rgb_speed(w, h, img.as_raw(), 10);
             frame.delay = delay;
-            enc.write_frame(&frame).map_err(|e| Error::Export(format!("GIF frame {i}: {e}")))?;
-            progress(i + 1, frames.len());
+            Ok(frame)
+        };
+        let batch = 2 * rayon::current_num_threads().max(1);
+        let indexed: Vec<(usize, usize)> = frames.iter().copied().enumerate().collect();
+        let mut done = 0;
+        for chunk in indexed.chunks(batch) {
+            use rayon::prelude::*;
+            let encoded: Vec<Result<::gif::Frame<'static>>> =
+                chunk.par_iter().map(|&(i, f)| render_one(i, f)).collect();
+            for frame in encoded {
+                enc.write_frame(&frame?).map_err(|e| Error::Export(format!("GIF frame {done}: {e}")))?;
+                done += 1;
+                progress(done, frames.len());
+            }
         }
     }
     Ok(out)
