@@ -25,6 +25,9 @@ pub enum DivergenceReason {
     Stretch { spring: usize, ratio: f64, limit: f64 },
     /// The particle's speed exceeds the guard's bound.
     Speed { speed: f64, limit: f64 },
+    /// The total energy rose more than the guard's bound above its value at the start of the
+    /// run; the particle is the one with the largest kinetic energy.
+    Energy { gain: f64, limit: f64 },
 }
 
 impl std::fmt::Display for Divergence {
@@ -41,7 +44,11 @@ impl std::fmt::Display for Divergence {
             ),
             DivergenceReason::Speed { speed, limit } => write!(
                 f,
-                "step {step}: particle {p} moves at {speed:.3e} (limit {limit})"
+                "step {step}: particle {p} moves at {speed:.3e} m/s (limit {limit})"
+            ),
+            DivergenceReason::Energy { gain, limit } => write!(
+                f,
+                "step {step}: the total energy rose by {gain:.3e} J since the start (limit {limit}); particle {p} has the largest kinetic energy"
             ),
         }
     }

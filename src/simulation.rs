@@ -1,58 +1,119 @@
 //! Running a stepper over time, with divergence detection and trajectory recording.
 //!
 //! A [`Simulation`] owns a [`System`], a boxed [`Stepper`] and the step `dt`. After every step
-//! its [`DivergenceGuard`] checks for NaN/infinity and for springs or speeds beyond bounds; a
-//! failing step returns [`Error::Diverged`] naming the step and the particle, so stability
-//! sweeps can inspect it as a value.
+//! its [`DivergenceGuard`] checks the new state; a failing step returns [`Error::Diverged`]
+//! naming the step and the particle, so stability sweeps can inspect it as a value.
+//!
+//! # The divergence guard
+//!
+//! After each step, in this order, the first violation found is reported:
+//!
+//! 1. **non-finite**: a position or velocity is NaN or infinite (this also catches two
+//!    connected particles that came to coincide, whose spring direction is NaN);
+//! 2. **speed**: a particle moves faster than [`DivergenceGuard::max_speed`];
+//! 3. **stretch**: a spring is longer than [`DivergenceGuard::max_stretch_ratio`] times its
+//!    rest length; the particle named is the spring's first free end;
+//! 4. **energy** (off by default): the total energy `E = kinetic + elastic + external` rose
+//!    more than [`DivergenceGuard::max_energy_gain`] above its value before the first step.
+//!    A passive mass-spring system never gains energy (springs and damping are conservative or
+//!    dissipative, pins are fixed), so a gain is a numerical artefact; a stable semi-implicit
+//!    Euler run only oscillates about `E(0)` by `O(Δt)`.
+//!
+//! Cost: checks 1–2 are one pass over the particles; check 3 one pass over the springs with no
+//! square root (`|d|² > (ratio·L)²`); check 4, when enabled, one energy evaluation. All are
+//! O(particles + springs), allocate nothing, and are cheaper than a force evaluation.
 
 use crate::error::{Divergence, DivergenceReason, Error, Result};
 use crate::stepper::Stepper;
 use crate::system::System;
 use crate::trajectory::Trajectory;
 
-/// Bounds beyond which a run counts as diverged.
+/// Bounds beyond which a run counts as diverged. See the [module docs](self).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DivergenceGuard {
-    /// Largest allowed `|x_i − x_j| / L` of any spring. Default 10.
+    /// Largest allowed `|x_i − x_j| / L` of any spring, dimensionless. Default 10.
     pub max_stretch_ratio: f64,
     /// Largest allowed particle speed, m/s. Default 1e4.
     pub max_speed: f64,
+    /// Largest allowed rise of the total energy above its value before the first step, J.
+    /// Default `None` (not checked).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_energy_gain: Option<f64>,
 }
 
 impl Default for DivergenceGuard {
     fn default() -> Self {
-        DivergenceGuard { max_stretch_ratio: 10.0, max_speed: 1e4 }
+        DivergenceGuard { max_stretch_ratio: 10.0, max_speed: 1e4, max_energy_gain: None }
     }
 }
 
 impl DivergenceGuard {
-    /// Returns the first violation in `system`, if any. `step` is the number of completed steps
-    /// before the checked one.
+    /// Checks that every bound is a positive number (infinity turns a bound off).
+    pub fn validate(&self) -> Result<()> {
+        let positive = |field: &str, v: f64| {
+            if v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::invalid(field, v, "must be a positive number (inf disables the check)"))
+            }
+        };
+        positive("guard.max_stretch_ratio", self.max_stretch_ratio)?;
+        positive("guard.max_speed", self.max_speed)?;
+        if let Some(g) = self.max_energy_gain {
+            positive("guard.max_energy_gain", g)?;
+        }
+        Ok(())
+    }
+
+    /// Returns the first non-finite value, speed or stretch violation in `system`, if any.
+    /// `step` is the number of completed steps before the checked one. The energy bound needs
+    /// the starting energy: see [`DivergenceGuard::check_energy`].
     #[must_use]
     pub fn check(&self, system: &System, step: u64) -> Option<Divergence> {
         let ps = &system.particles;
         let max_speed2 = self.max_speed * self.max_speed;
         for p in 0..ps.len() {
             let (x, v) = (ps.position[p], ps.velocity[p]);
-            if !(x.is_finite() && v.is_finite()) {
-                return Some(Divergence { step, particle: p, reason: DivergenceReason::NonFinite });
-            }
             let speed2 = v.length_squared();
-            if speed2 > max_speed2 {
-                let reason = DivergenceReason::Speed { speed: speed2.sqrt(), limit: self.max_speed };
-                return Some(Divergence { step, particle: p, reason });
+            // One branch for the common case; NaN fails `<=`.
+            if x.is_finite() && speed2 <= max_speed2 {
+                continue;
             }
+            let reason = if !(x.is_finite() && v.is_finite()) {
+                DivergenceReason::NonFinite
+            } else {
+                DivergenceReason::Speed { speed: speed2.sqrt(), limit: self.max_speed }
+            };
+            return Some(Divergence { step, particle: p, reason });
         }
         let sp = &system.springs;
+        let ratio2 = self.max_stretch_ratio * self.max_stretch_ratio;
         for s in 0..sp.len() {
             let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
-            let ratio = ps.position[i].distance(ps.position[j]) / sp.rest_length[s];
-            if ratio > self.max_stretch_ratio {
+            let l = sp.rest_length[s];
+            let d2 = ps.position[i].distance_squared(ps.position[j]);
+            if d2 > ratio2 * l * l {
                 let particle = if ps.is_pinned(i) { j } else { i };
+                let ratio = d2.sqrt() / l;
                 let reason = DivergenceReason::Stretch { spring: s, ratio, limit: self.max_stretch_ratio };
                 return Some(Divergence { step, particle, reason });
             }
+        }
+        None
+    }
+
+    /// Checks the energy bound against `initial_energy`, the total energy before the first
+    /// step, J. Returns `None` when the bound is off.
+    #[must_use]
+    pub fn check_energy(&self, system: &System, step: u64, initial_energy: f64) -> Option<Divergence> {
+        let limit = self.max_energy_gain?;
+        let gain = system.energy().total() - initial_energy;
+        if gain.is_nan() || gain > limit {
+            let ps = &system.particles;
+            let ke = |p: usize| if ps.is_pinned(p) { 0.0 } else { ps.mass[p] * ps.velocity[p].length_squared() };
+            let particle = (0..ps.len()).max_by(|&a, &b| ke(a).total_cmp(&ke(b))).unwrap_or(0);
+            return Some(Divergence { step, particle, reason: DivergenceReason::Energy { gain, limit } });
         }
         None
     }
@@ -67,13 +128,15 @@ pub struct Simulation {
     steps: u64,
     /// The divergence bounds checked after every step.
     pub guard: DivergenceGuard,
+    /// Total energy before the first step (for the energy bound), J.
+    initial_energy: Option<f64>,
 }
 
 impl Simulation {
     /// Prepares `stepper` for `system` at step `dt`.
     pub fn new(system: System, mut stepper: Box<dyn Stepper>, dt: f64) -> Result<Self> {
         stepper.prepare(&system, dt)?;
-        Ok(Simulation { system, stepper, dt, steps: 0, guard: DivergenceGuard::default() })
+        Ok(Simulation { system, stepper, dt, steps: 0, guard: DivergenceGuard::default(), initial_energy: None })
     }
 
     /// The time step, s.
@@ -100,11 +163,20 @@ impl Simulation {
         self.stepper.name()
     }
 
-    /// One step, then the divergence check.
+    /// One step, then the divergence check. A diverged step is not counted in
+    /// [`Simulation::steps`]; the system is left in the state that failed the check.
     pub fn step(&mut self) -> Result<()> {
+        if self.guard.max_energy_gain.is_some() && self.initial_energy.is_none() {
+            self.initial_energy = Some(self.system.energy().total());
+        }
         self.stepper.step(&mut self.system, self.dt);
         if let Some(d) = self.guard.check(&self.system, self.steps) {
             return Err(Error::Diverged(d));
+        }
+        if let Some(e0) = self.initial_energy {
+            if let Some(d) = self.guard.check_energy(&self.system, self.steps, e0) {
+                return Err(Error::Diverged(d));
+            }
         }
         self.steps += 1;
         Ok(())
@@ -118,10 +190,22 @@ impl Simulation {
         Ok(())
     }
 
+    /// Runs `frames` frames of `substeps` steps each without recording. `on_frame` is called
+    /// after each frame with its index.
+    pub fn run_frames(&mut self, frames: usize, substeps: usize, mut on_frame: impl FnMut(usize)) -> Result<()> {
+        for f in 1..=frames {
+            self.run(substeps as u64)?;
+            on_frame(f);
+        }
+        Ok(())
+    }
+
     /// Records frame 0, then `frames` frames of `substeps` steps each. `on_frame` is called
     /// after each recorded frame with its index (progress bars).
     pub fn record(&mut self, frames: usize, substeps: usize, mut on_frame: impl FnMut(usize)) -> Result<Trajectory> {
         let mut traj = Trajectory::new(self.system.topology, self.dt * substeps as f64);
+        // A hint only: a trajectory too large to reserve fails later, in `push`, if at all.
+        let _ = traj.positions.try_reserve(frames.saturating_add(1).saturating_mul(self.system.len()));
         traj.push(&self.system.particles.position);
         for f in 1..=frames {
             self.run(substeps as u64)?;

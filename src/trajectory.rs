@@ -10,6 +10,23 @@ use glam::DVec3;
 use std::io::Write;
 use std::path::Path;
 
+/// The CSV header line.
+pub const CSV_HEADER: &str = "frame,particle,x,y,z";
+
+/// Writes the CSV header line, for writers that stream frames with [`write_csv_frame`].
+pub fn write_csv_header(w: &mut dyn Write) -> std::io::Result<()> {
+    writeln!(w, "{CSV_HEADER}")
+}
+
+/// Writes the rows of frame `frame`: one `frame,particle,x,y,z` row per particle, floats in
+/// shortest round-trip form.
+pub fn write_csv_frame(w: &mut dyn Write, frame: usize, positions: &[DVec3]) -> std::io::Result<()> {
+    for (p, x) in positions.iter().enumerate() {
+        writeln!(w, "{frame},{p},{:?},{:?},{:?}", x.x, x.y, x.z)?;
+    }
+    Ok(())
+}
+
 /// Positions of every particle at every recorded frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trajectory {
@@ -63,11 +80,9 @@ impl Trajectory {
 
     /// Writes the CSV form.
     pub fn write_csv(&self, w: &mut dyn Write) -> std::io::Result<()> {
-        writeln!(w, "frame,particle,x,y,z")?;
+        write_csv_header(w)?;
         for f in 0..self.frames() {
-            for (p, x) in self.frame(f).iter().enumerate() {
-                writeln!(w, "{f},{p},{:?},{:?},{:?}", x.x, x.y, x.z)?;
-            }
+            write_csv_frame(w, f, self.frame(f))?;
         }
         Ok(())
     }
@@ -87,7 +102,7 @@ impl Trajectory {
     pub fn parse_csv(text: &str, topology: Topology) -> std::result::Result<Self, String> {
         let mut lines = text.lines().enumerate();
         match lines.next() {
-            Some((_, h)) if h.trim() == "frame,particle,x,y,z" => {}
+            Some((_, h)) if h.trim() == CSV_HEADER => {}
             Some((_, h)) => return Err(format!("line 1: expected header 'frame,particle,x,y,z', found '{h}'")),
             None => return Err("empty file".into()),
         }

@@ -15,7 +15,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(name) = args.dump {
         let spec = scene::load(&name)?;
         spec.build()?;
-        print!("{}", spec.to_toml());
+        let text = spec.to_toml();
+        print!("{text}");
+        if !text.ends_with('\n') {
+            println!();
+        }
         return Ok(());
     }
     println!("{:<16} {:>9} {:>8}  description", "name", "particles", "springs");

@@ -1,41 +1,71 @@
 //! `regcloth simulate SCENE`: run a scene and print a summary.
+//!
+//! With `--out FILE.csv` the trajectory is streamed, frame by frame, into a temporary file
+//! beside `FILE.csv` that is renamed into place only when the run completes: a diverged or
+//! failed run leaves no file (and an existing file untouched).
 
 use crate::cli::progress::Progress;
-use anyhow::Context;
 use regcloth::stepper::Integrator;
-use regcloth::{scene, Simulation};
+use regcloth::trajectory::{write_csv_frame, write_csv_header};
+use regcloth::{scene, DivergenceGuard, Simulation};
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// Arguments of `regcloth simulate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// A built-in scene name (see `regcloth scenes`) or a TOML scene file.
     scene: String,
-    /// Frames to run (default: the scene's).
-    #[arg(long, conflicts_with = "duration")]
+    /// Frames to run (default: the scene's). A frame is `substeps` steps.
+    #[arg(long, conflicts_with = "duration", allow_negative_numbers = true)]
     frames: Option<usize>,
     /// Simulated time to run, s (rounded up to whole frames).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Time step of one substep, s (default: the scene's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     dt: Option<f64>,
     /// Substeps per frame (default: the scene's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     substeps: Option<usize>,
     /// Override the stiffness of every spring, N/m.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     stiffness: Option<f64>,
     /// Override the damping of every spring, N·s/m.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     damping: Option<f64>,
-    /// Physics integrator.
+    /// Physics integrator: semi-implicit-euler or explicit-euler.
     #[arg(long, default_value = "semi-implicit-euler")]
     integrator: Integrator,
-    /// Write the trajectory as CSV (`frame,particle,x,y,z`).
+    /// Write the trajectory as CSV (`frame,particle,x,y,z`, frame 0 the initial state).
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
+    /// Divergence bound: largest spring length over rest length (default 10; `inf` disables).
+    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    max_stretch: Option<f64>,
+    /// Divergence bound: largest particle speed, m/s (default 1e4; `inf` disables).
+    #[arg(long, value_name = "M_PER_S", allow_negative_numbers = true)]
+    max_speed: Option<f64>,
+    /// Divergence bound: largest rise of the total energy above its start, J (default: off).
+    #[arg(long, value_name = "JOULES", allow_negative_numbers = true)]
+    max_energy_gain: Option<f64>,
+}
+
+impl Args {
+    fn guard(&self) -> regcloth::Result<DivergenceGuard> {
+        let mut g = DivergenceGuard::default();
+        if let Some(r) = self.max_stretch {
+            g.max_stretch_ratio = r;
+        }
+        if let Some(v) = self.max_speed {
+            g.max_speed = v;
+        }
+        if self.max_energy_gain.is_some() {
+            g.max_energy_gain = self.max_energy_gain;
+        }
+        g.validate()?;
+        Ok(g)
+    }
 }
 
 /// Runs `regcloth simulate`.
@@ -50,26 +80,66 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     spec.check_time()?;
     let mut system = spec.build()?;
     system.set_spring_parameters(args.stiffness, args.damping)?;
+    let guard = args.guard()?;
     let frames = match (args.frames, args.duration) {
         (Some(f), _) => f,
         (None, Some(d)) => {
             if !(d.is_finite() && d >= 0.0) {
-                anyhow::bail!("invalid --duration = {d}: must be a non-negative number of seconds");
+                return Err(regcloth::Error::invalid("duration", d, "must be a non-negative number of seconds").into());
             }
-            (d / spec.frame_dt()).ceil() as usize
+            let f = (d / spec.frame_dt()).ceil();
+            if f > u32::MAX as f64 {
+                return Err(regcloth::Error::invalid("duration", d, format!("needs {f:e} frames; too many")).into());
+            }
+            f as usize
         }
         (None, None) => spec.frames,
     };
     let mut sim = Simulation::new(system, args.integrator.stepper(), spec.dt)?;
+    sim.guard = guard;
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
-    let result = sim.record(frames, spec.substeps, |f| progress.set(f as u64));
+    let mut stepping = Duration::ZERO;
+    let context = || format!("{} with {}", spec.name, args.integrator.name());
+    match &args.out {
+        None => {
+            let t = Instant::now();
+            let result = sim.run_frames(frames, spec.substeps, |f| progress.set(f as u64));
+            stepping += t.elapsed();
+            if let Err(e) = result {
+                progress.finish();
+                return Err(anyhow::Error::from(e).context(context()));
+            }
+        }
+        Some(path) => {
+            // The run happens inside the atomic writer: on divergence the writer is aborted
+            // and the temporary file removed.
+            let mut failure: Option<regcloth::Error> = None;
+            let written = regcloth::io::write_atomic(path, |w| {
+                write_csv_header(w)?;
+                write_csv_frame(w, 0, &sim.system.particles.position)?;
+                for f in 1..=frames {
+                    let t = Instant::now();
+                    let r = sim.run(spec.substeps as u64);
+                    stepping += t.elapsed();
+                    if let Err(e) = r {
+                        failure = Some(e);
+                        return Err(std::io::Error::other("simulation stopped"));
+                    }
+                    write_csv_frame(w, f, &sim.system.particles.position)?;
+                    progress.set(f as u64);
+                }
+                Ok(())
+            });
+            if let Some(e) = failure {
+                progress.finish();
+                return Err(anyhow::Error::from(e).context(context()));
+            }
+            written?;
+        }
+    }
     let wall = start.elapsed();
     progress.finish();
-    let trajectory = result.with_context(|| format!("{} with {}", spec.name, sim.stepper_name()))?;
-    if let Some(path) = &args.out {
-        trajectory.save_csv(path)?;
-    }
     let energy = sim.system.energy();
     let (stretch, spring) = sim.system.max_stretch();
     println!("scene            {}", spec.name);
@@ -90,12 +160,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => println!("max stretch      - (no springs)"),
     }
     println!(
-        "wall time        {:.3} ms ({:.4} ms/step)",
+        "wall time        {:.3} ms ({:.3} ms stepping, {:.4} ms/step)",
         wall.as_secs_f64() * 1e3,
-        wall.as_secs_f64() * 1e3 / sim.steps().max(1) as f64
+        stepping.as_secs_f64() * 1e3,
+        stepping.as_secs_f64() * 1e3 / sim.steps().max(1) as f64
     );
     if let Some(path) = &args.out {
-        println!("trajectory       {}", path.display());
+        println!("trajectory       {} ({} frames + frame 0)", path.display(), frames);
     }
     Ok(())
 }

@@ -48,6 +48,7 @@ fn base(name: &str, description: &str, dt: f64, substeps: usize, frames: usize, 
         particles: vec![],
         springs: vec![],
         forces: vec![],
+        pins: vec![],
     }
 }
 

@@ -3,9 +3,56 @@
 //! A [`SceneSpec`] is what a TOML scene file holds and what `regcloth scenes --dump NAME`
 //! prints. It describes the structure with exactly one generator (`[spring1d]`, `[rope]`,
 //! `[cloth]`) or with explicit `[[particles]]` and `[[springs]]` lists, plus optional
-//! `[[forces]]`. [`SceneSpec::build`] checks every field and returns a [`System`].
+//! `[[forces]]` and `[[pins]]`. [`SceneSpec::build`] checks every field and returns a
+//! [`System`].
 //!
 //! Built-in scenes are listed in [`builtin`]; [`load`] accepts a built-in name or a file path.
+//!
+//! # Scene file format
+//!
+//! ```toml
+//! name = "my-cloth"
+//! description = "a 10x8 cloth hanging from two pins moved towards each other"
+//! dt = 0.001          # s, time step of one substep (> 0)
+//! substeps = 10       # substeps per frame (default 1)
+//! frames = 300        # frames a plain `simulate` runs (default 100)
+//! gravity = [0.0, -9.8, 0.0]   # m/s² (default zero)
+//!
+//! [cloth]             # exactly one of [spring1d], [rope], [cloth] or [[particles]]
+//! width = 10          # particles per row (>= 2)
+//! height = 8          # rows (>= 2)
+//! spacing = 0.1       # m, also the rest length of structural springs
+//! mass = 0.1          # kg per particle
+//! stiffness = 1000.0  # N/m, every spring
+//! damping = 10.0      # N·s/m, every spring
+//! springs = ["structural", "shear", "bend"]
+//! pins = "top-corners"   # or "top-row", "none", { list = [0, 9] }
+//! plane = "xy"        # "xy": hanging along −y (default); "xz": horizontal, rows along +z
+//!
+//! [[forces]]          # constant external force on one particle, N (adds up)
+//! particle = 75
+//! force = [0.0, 0.0, 2.0]
+//!
+//! [[pins]]            # pin a particle; `position` (m) optionally prescribes where
+//! particle = 9
+//! position = [0.7, 0.0, 0.0]
+//! ```
+//!
+//! * `[spring1d]`: `mass`, `stiffness`, `damping`, `rest_length`, `stretch` (the initial
+//!   elongation d; negative compresses). Particle 0 is the fixed anchor at the origin,
+//!   particle 1 starts at `(rest_length + stretch, 0, 0)`.
+//! * `[rope]`: `nodes` (>= 2), `spacing`, `mass`, `stiffness`, `damping`; node `n` at
+//!   `(0, −n·spacing, 0)`, node 0 pinned.
+//! * `[[particles]]`: `position`, `velocity` (default zero), `mass`, `pinned` (default false),
+//!   with `[[springs]]`: `i`, `j`, `stiffness`, `damping` (default 0), `rest_length` (default:
+//!   the initial distance).
+//!
+//! A pin sets the particle's inverse mass to zero, so no force moves it; a pinned particle
+//! keeps its mass for energies. `[[pins]]` entries come on top of the generator's own pins
+//! (the rope's node 0, the cloth's `pins`) and may move any pinned particle, for instance to
+//! bring a cloth's corners closer together. They are applied last, so a pin's `position` is
+//! where the particle starts and stays. Unknown keys are rejected, and every value is checked
+//! with an error naming its field.
 
 pub mod builtin;
 
@@ -53,6 +100,10 @@ pub struct SceneSpec {
     /// Constant external forces on particles.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub forces: Vec<ForceSpec>,
+    /// Extra pins, applied after the generator: each fixes a particle, optionally at a
+    /// prescribed position.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pins: Vec<PinSpec>,
 }
 
 fn one() -> usize {
@@ -190,7 +241,7 @@ pub struct SpringSpec {
     pub damping: f64,
 }
 
-/// A constant force on one particle, or a pin that prescribes a particle's position.
+/// A constant external force on one particle. Several forces on one particle add up.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForceSpec {
@@ -200,6 +251,18 @@ pub struct ForceSpec {
     pub force: [f64; 3],
 }
 
+/// A pin: the particle gets an inverse mass of zero and never moves. With `position`, it is
+/// first moved there: the pin prescribes the particle's position.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PinSpec {
+    /// Particle index.
+    pub particle: usize,
+    /// Prescribed position, m. Default: where the generator or the particle list put it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub position: Option<[f64; 3]>,
+}
+
 fn check_positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -207,6 +270,9 @@ fn check_positive(field: &str, v: f64) -> Result<()> {
         Err(Error::invalid(field, v, "must be a positive finite number"))
     }
 }
+
+/// Largest particle count a generator accepts: spring endpoints are stored as `u32`.
+pub const MAX_PARTICLES: usize = u32::MAX as usize;
 
 fn check_non_negative(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v >= 0.0 {
@@ -223,10 +289,12 @@ impl SceneSpec {
             .map_err(|e| Error::Parse { path: origin.to_owned(), message: e.to_string().trim_end().to_owned() })
     }
 
-    /// The TOML form, as `scenes --dump` prints it.
+    /// The TOML form, as `scenes --dump` prints it: a comment line, then the fields.
+    /// [`SceneSpec::from_toml`] reads it back to an equal scene.
     #[must_use]
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("a scene always serialises")
+        let body = toml::to_string(self).expect("a scene always serialises");
+        format!("# regcloth scene file; SI units (m, kg, s, N). Format: README.md, \"Scene files\".\n{body}")
     }
 
     /// Frame interval, s.
@@ -278,7 +346,41 @@ impl SceneSpec {
                     format!("particle index out of range (there are {} particles)", particles.len()),
                 ));
             }
-            particles.external_force[f.particle] += DVec3::from_array(f.force);
+            let force = DVec3::from_array(f.force);
+            if !force.is_finite() {
+                return Err(Error::invalid(format!("forces[{n}].force"), format!("{:?}", f.force), "must be finite"));
+            }
+            particles.external_force[f.particle] += force;
+        }
+        for (n, pin) in self.pins.iter().enumerate() {
+            let p = pin.particle;
+            if p >= particles.len() {
+                return Err(Error::invalid(
+                    format!("pins[{n}].particle"),
+                    p,
+                    format!("particle index out of range (there are {} particles)", particles.len()),
+                ));
+            }
+            if let Some(first) = self.pins[..n].iter().position(|q| q.particle == p) {
+                return Err(Error::invalid(
+                    format!("pins[{n}].particle"),
+                    p,
+                    format!("particle already pinned by pins[{first}]"),
+                ));
+            }
+            if let Some(x) = pin.position {
+                let x = DVec3::from_array(x);
+                if !x.is_finite() {
+                    return Err(Error::invalid(
+                        format!("pins[{n}].position"),
+                        format!("{:?}", x.to_array()),
+                        "must be finite",
+                    ));
+                }
+                particles.position[p] = x;
+            }
+            particles.inv_mass[p] = 0.0;
+            particles.velocity[p] = DVec3::ZERO;
         }
         System::new(particles, springs, gravity, topology)
     }
@@ -305,6 +407,9 @@ fn build_rope(r: &RopeSpec) -> Result<(Particles, Springs, Topology)> {
     if r.nodes < 2 {
         return Err(Error::invalid("rope.nodes", r.nodes, "a rope needs at least 2 nodes"));
     }
+    if r.nodes > MAX_PARTICLES {
+        return Err(Error::invalid("rope.nodes", r.nodes, format!("at most {MAX_PARTICLES} nodes")));
+    }
     check_positive("rope.spacing", r.spacing)?;
     check_positive("rope.mass", r.mass)?;
     check_non_negative("rope.stiffness", r.stiffness)?;
@@ -327,6 +432,13 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
     if c.height < 2 {
         return Err(Error::invalid("cloth.height", c.height, "a cloth needs at least 2 rows"));
     }
+    if c.width.checked_mul(c.height).is_none_or(|n| n > MAX_PARTICLES) {
+        return Err(Error::invalid(
+            "cloth.width x cloth.height",
+            format!("{} x {}", c.width, c.height),
+            format!("at most {MAX_PARTICLES} particles"),
+        ));
+    }
     check_positive("cloth.spacing", c.spacing)?;
     check_positive("cloth.mass", c.mass)?;
     check_non_negative("cloth.stiffness", c.stiffness)?;
@@ -336,10 +448,14 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
     }
     let (w, h) = (c.width, c.height);
     let n = w * h;
-    let pinned: Vec<usize> = match &c.pins {
-        Pins::None => vec![],
-        Pins::TopRow => (0..w).collect(),
-        Pins::TopCorners => vec![0, w - 1],
+    let mut pinned = vec![false; n];
+    match &c.pins {
+        Pins::None => {}
+        Pins::TopRow => pinned[..w].fill(true),
+        Pins::TopCorners => {
+            pinned[0] = true;
+            pinned[w - 1] = true;
+        }
         Pins::List(list) => {
             for (k, &p) in list.iter().enumerate() {
                 if p >= n {
@@ -349,10 +465,10 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
                         format!("particle index out of range (there are {n} particles)"),
                     ));
                 }
+                pinned[p] = true;
             }
-            list.clone()
         }
-    };
+    }
     let row_axis = match c.plane {
         GridPlane::Xy => DVec3::NEG_Y,
         GridPlane::Xz => DVec3::Z,
@@ -361,7 +477,7 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
     for row in 0..h {
         for col in 0..w {
             let x = DVec3::X * (col as f64 * c.spacing) + row_axis * (row as f64 * c.spacing);
-            p.push(x, c.mass, pinned.contains(&(row * w + col)));
+            p.push(x, c.mass, pinned[row * w + col]);
         }
     }
     let idx = |row: usize, col: usize| row * w + col;
@@ -423,7 +539,23 @@ fn build_explicit(ps: &[ParticleSpec], ss: &[SpringSpec]) -> Result<(Particles, 
                 ));
             }
         }
-        let rest = s.rest_length.unwrap_or_else(|| p.position[s.i].distance(p.position[s.j]));
+        if s.i == s.j {
+            return Err(Error::invalid(format!("springs[{n}].j"), s.j, "a spring must join two different particles"));
+        }
+        let rest = match s.rest_length {
+            Some(l) => l,
+            None => {
+                let d = p.position[s.i].distance(p.position[s.j]);
+                if d == 0.0 {
+                    return Err(Error::invalid(
+                        format!("springs[{n}]"),
+                        format!("({}, {})", s.i, s.j),
+                        "the two particles coincide, so the spring has no direction and no default rest length",
+                    ));
+                }
+                d
+            }
+        };
         check_positive(&format!("springs[{n}].rest_length"), rest)?;
         check_non_negative(&format!("springs[{n}].stiffness"), s.stiffness)?;
         check_non_negative(&format!("springs[{n}].damping"), s.damping)?;
