@@ -59,11 +59,7 @@ impl Trajectory {
     /// Number of frames.
     #[must_use]
     pub fn frames(&self) -> usize {
-        if self.particles == 0 {
-            0
-        } else {
-            self.positions.len() / self.particles
-        }
+        self.positions.len().checked_div(self.particles).unwrap_or(0)
     }
 
     /// Positions of frame `f`.

@@ -1,8 +1,8 @@
 //! Trust tests of the reference mass-spring simulator: closed forms, equilibria, conservation
 //! laws, invariance under rigid motions, and the divergence guard.
 //!
-//! The long runs are `#[cfg_attr(debug_assertions, ignore)]`: they run under the README's
-//! test command, `cargo test --release`, in well under a second each.
+//! The longest runs (1e5 steps of a 5×5 cloth, ropes settling to 1e-13 m/s) take about a
+//! second in a debug build and a fraction of that under the README's `cargo test --release`.
 
 use glam::{DMat3, DQuat, DVec3};
 use regcloth::error::DivergenceReason;
@@ -156,7 +156,6 @@ fn closed_form_helper_is_right_on_a_hand_computed_case() {
 // ---------------------------------------------------------------------------------------------
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy: run with cargo test --release")]
 fn rope_pulled_at_free_end_settles_to_n_minus_1_f_over_k() {
     for (nodes, k, f) in [(2usize, 100.0, 5.0), (5, 250.0, 20.0), (10, 100.0, 5.0), (10, 1000.0, 50.0)] {
         let mut spec = scene::builtin::rope(nodes);
@@ -213,7 +212,6 @@ fn angular_momentum(sys: &System) -> DVec3 {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy: run with cargo test --release")]
 fn free_cloth_conserves_momentum_to_round_off() {
     for damping in [0.0, 1.0] {
         let sys = free_cloth(damping, 7);
@@ -234,7 +232,6 @@ fn free_cloth_conserves_momentum_to_round_off() {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy: run with cargo test --release")]
 fn undamped_energy_stays_bounded_over_1e5_steps() {
     // The hanging paper cloth, undamped: pins and gravity, 1e5 steps of 0.01 s.
     let mut spec = scene::builtin::paper_cloth(5);
@@ -269,7 +266,7 @@ fn undamped_energy_stays_bounded_over_1e5_steps() {
         stepper.step(&mut sys, spec.dt);
     }
     let gain = sys.energy().total() - e0;
-    assert!(!(gain.abs() < 0.1 * max_kinetic), "explicit Euler should gain energy: {gain:e}");
+    assert!(gain.is_nan() || gain.abs() >= 0.1 * max_kinetic, "explicit Euler should gain energy: {gain:e}");
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -289,7 +286,6 @@ fn transformed(sys: &System, rot: DMat3, shift: DVec3) -> System {
 }
 
 #[test]
-#[cfg_attr(debug_assertions, ignore = "heavy: run with cargo test --release")]
 fn translated_and_rotated_cloth_gives_transformed_trajectory() {
     // paper-cloth-5 under gravity with pins, plus velocities and a side force, so every axis moves.
     let spec = scene::builtin::paper_cloth(5);
@@ -365,8 +361,8 @@ fn pinned_particles_never_move() {
     for integrator in Integrator::ALL {
         let mut sim = Simulation::new(sys.clone(), integrator.stepper(), spec.dt).unwrap();
         sim.run(200).unwrap();
-        for p in 0..5 {
-            assert_eq!(sim.system.particles.position[p], start[p]);
+        for (p, x0) in start.iter().enumerate().take(5) {
+            assert_eq!(sim.system.particles.position[p], *x0);
             assert_eq!(sim.system.particles.velocity[p], DVec3::ZERO);
         }
         assert!(sim.system.particles.position[24].y < start[24].y - 0.1, "the cloth falls");

@@ -64,6 +64,22 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// The error and its causes on one line, `outer: inner: ...`, skipping a cause whose text
+/// the message already holds (library errors such as `path: io error` print their source).
+pub fn error_message(err: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if msg.is_empty() {
+            msg = text;
+        } else if !msg.contains(&text) {
+            msg.push_str(": ");
+            msg.push_str(&text);
+        }
+    }
+    msg
+}
+
 /// Maps an error to the process exit code.
 pub fn exit_code(err: &anyhow::Error) -> u8 {
     match err.downcast_ref::<regcloth::Error>() {

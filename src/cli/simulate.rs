@@ -12,6 +12,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Arguments of `regcloth simulate`.
+///
+/// Numeric flags take negative values (`--stiffness -1`, `--dt -1e-3`) so that the library's
+/// validation, not the argument parser, rejects them with the field and the value.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// A built-in scene name (see `regcloth scenes`) or a TOML scene file.
@@ -20,19 +23,19 @@ pub struct Args {
     #[arg(long, conflicts_with = "duration", allow_negative_numbers = true)]
     frames: Option<usize>,
     /// Simulated time to run, s (rounded up to whole frames).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     duration: Option<f64>,
     /// Time step of one substep, s (default: the scene's).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     dt: Option<f64>,
     /// Substeps per frame (default: the scene's).
     #[arg(long, allow_negative_numbers = true)]
     substeps: Option<usize>,
     /// Override the stiffness of every spring, N/m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     stiffness: Option<f64>,
     /// Override the damping of every spring, N·s/m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     damping: Option<f64>,
     /// Physics integrator: semi-implicit-euler or explicit-euler.
     #[arg(long, default_value = "semi-implicit-euler")]
@@ -41,13 +44,13 @@ pub struct Args {
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
     /// Divergence bound: largest spring length over rest length (default 10; `inf` disables).
-    #[arg(long, value_name = "RATIO", allow_negative_numbers = true)]
+    #[arg(long, value_name = "RATIO", allow_hyphen_values = true)]
     max_stretch: Option<f64>,
     /// Divergence bound: largest particle speed, m/s (default 1e4; `inf` disables).
-    #[arg(long, value_name = "M_PER_S", allow_negative_numbers = true)]
+    #[arg(long, value_name = "M_PER_S", allow_hyphen_values = true)]
     max_speed: Option<f64>,
     /// Divergence bound: largest rise of the total energy above its start, J (default: off).
-    #[arg(long, value_name = "JOULES", allow_negative_numbers = true)]
+    #[arg(long, value_name = "JOULES", allow_hyphen_values = true)]
     max_energy_gain: Option<f64>,
 }
 
