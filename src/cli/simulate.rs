@@ -51,6 +51,8 @@ pub struct Args {
     /// Divergence bound: largest rise of the total energy above its start, J (default: off).
     #[arg(long, value_name = "JOULES", allow_hyphen_values = true)]
     max_energy_gain: Option<f64>,
+    #[command(flatten)]
+    export: crate::cli::export_args::ExportArgs,
 }
 
 impl Args {
@@ -105,7 +107,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut stepping = Duration::ZERO;
     let stepper_name = sim.stepper_name();
     let context = || format!("{} with {}", spec.name, stepper_name);
+    let mut recorded = None;
     match &args.out {
+        _ if args.export.any() => {
+            // Exporters need every frame: record in memory, then write the CSV atomically.
+            let t = Instant::now();
+            let result = sim.record(frames, spec.substeps, |f| progress.set(f as u64));
+            stepping += t.elapsed();
+            let trajectory = match result {
+                Ok(t) => t,
+                Err(e) => {
+                    progress.finish();
+                    return Err(anyhow::Error::from(e).context(context()));
+                }
+            };
+            if let Some(path) = &args.out {
+                trajectory.save_csv(path)?;
+            }
+            recorded = Some(trajectory);
+        }
         None => {
             let t = Instant::now();
             let result = sim.run_frames(frames, spec.substeps, |f| progress.set(f as u64));
@@ -171,6 +191,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     if let Some(path) = &args.out {
         println!("trajectory       {} ({} frames + frame 0)", path.display(), frames);
+    }
+    if let Some(trajectory) = &recorded {
+        args.export.write(&[(spec.name.as_str(), trajectory)])?;
     }
     Ok(())
 }
