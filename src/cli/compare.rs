@@ -26,6 +26,8 @@ pub struct Args {
     /// Print the comparison as JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    export: crate::cli::export_args::ExportArgs,
 }
 
 /// Runs `regcloth compare`.
@@ -34,7 +36,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let model = load_model(&args.model, &system, spec.dt)?;
     let frames = args.frames.unwrap_or_else(|| spec.frames.max(1000usize.div_ceil(spec.substeps)));
     let mut progress = Progress::new("compare", frames as u64);
-    let (cmp, _reference, _learnt) = compare(
+    let (cmp, reference, learnt) = compare(
         &system,
         args.reference.stepper(),
         args.assembly.stepper(model),
@@ -49,6 +51,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         print_table(&spec.name, &cmp);
     }
+    args.export.write(&[(cmp.reference.as_str(), &reference), (cmp.candidate.as_str(), &learnt)])?;
     Ok(())
 }
 
