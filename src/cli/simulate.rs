@@ -5,7 +5,7 @@
 //! failed run leaves no file (and an existing file untouched).
 
 use crate::cli::progress::Progress;
-use regcloth::stepper::Integrator;
+use crate::cli::stepper_args::StepperArgs;
 use regcloth::trajectory::{write_csv_frame, write_csv_header};
 use regcloth::{scene, DivergenceGuard, Simulation};
 use std::path::PathBuf;
@@ -37,9 +37,8 @@ pub struct Args {
     /// Override the damping of every spring, N·s/m.
     #[arg(long, allow_hyphen_values = true)]
     damping: Option<f64>,
-    /// Physics integrator: semi-implicit-euler or explicit-euler.
-    #[arg(long, default_value = "semi-implicit-euler")]
-    integrator: Integrator,
+    #[command(flatten)]
+    stepper: StepperArgs,
     /// Write the trajectory as CSV (`frame,particle,x,y,z`, frame 0 the initial state).
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
@@ -98,12 +97,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         (None, None) => spec.frames,
     };
-    let mut sim = Simulation::new(system, args.integrator.stepper(), spec.dt)?;
+    let stepper = args.stepper.stepper(&system, spec.dt)?;
+    let mut sim = Simulation::new(system, stepper, spec.dt)?;
     sim.guard = guard;
+    let stepper_name = sim.stepper_name();
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
     let mut stepping = Duration::ZERO;
-    let context = || format!("{} with {}", spec.name, args.integrator.name());
+    let context = || format!("{} with {stepper_name}", spec.name);
     match &args.out {
         None => {
             let t = Instant::now();
