@@ -100,11 +100,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let stepper = args.stepper.stepper(&system, spec.dt)?;
     let mut sim = Simulation::new(system, stepper, spec.dt)?;
     sim.guard = guard;
-    let stepper_name = sim.stepper_name();
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
     let mut stepping = Duration::ZERO;
-    let context = || format!("{} with {stepper_name}", spec.name);
+    let stepper_name = sim.stepper_name();
+    let context = || format!("{} with {}", spec.name, stepper_name);
     match &args.out {
         None => {
             let t = Instant::now();
