@@ -171,6 +171,10 @@ pub enum Topology {
     Grid { width: usize, height: usize },
 }
 
+/// Connected particles closer than this fraction of their spring's rest length count as
+/// coincident, and [`System::new`] rejects the system.
+pub const COINCIDENT: f64 = 1e-9;
+
 /// A complete mass-spring system.
 #[derive(Debug, Clone, PartialEq)]
 pub struct System {
@@ -216,7 +220,8 @@ impl System {
     ///
     /// Rejects negative or zero masses, negative stiffness or damping, non-positive or
     /// non-finite rest lengths, spring indices out of range, self-springs and connected
-    /// particles that coincide (their spring direction would be NaN).
+    /// particles that coincide, or nearly: closer than [`COINCIDENT`] times the rest length
+    /// (their spring direction would be NaN or pure round-off).
     pub fn new(particles: Particles, springs: Springs, gravity: DVec3, topology: Topology) -> Result<Self> {
         let n = particles.len();
         for p in 0..n {
@@ -280,7 +285,7 @@ impl System {
                 return Err(Error::invalid(format!("springs[{s}].damping"), c, "must be a non-negative finite number"));
             }
             let d = particles.position[i].distance(particles.position[j]);
-            if d <= f64::EPSILON * l {
+            if d <= COINCIDENT * l {
                 return Err(Error::invalid(
                     format!("springs[{s}]"),
                     format!("({i}, {j})"),

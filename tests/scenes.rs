@@ -359,6 +359,11 @@ fn structure_errors_are_rejected() {
     assert_err(build(text), &["springs[0]", "(0, 1)", "coincide"]);
     let with_rest = text.replace("stiffness = 4.0", "stiffness = 4.0\nrest_length = 1.0");
     assert_err(build(&with_rest), &["springs[0]", "(0, 1)", "coincide"]);
+    // Nearly coincident: a pin moved onto a bend neighbour, off by round-off only.
+    let mut near = scene::builtin::warp_style_cloth("n", "", 10, 3);
+    near.pins.push(scene::PinSpec { particle: 9, position: Some([0.7, 0.0, 0.0]) });
+    assert_ne!(0.7, 7.0 * 0.1, "the generated particle 7 sits at 0.7000000000000001");
+    assert_err(near.build(), &["(7, 9)", "coincide"]);
     // A self-spring.
     let selfs = text.replace("j = 1", "j = 0");
     assert_err(build(&selfs), &["springs[0].j = 0", "two different"]);
@@ -374,4 +379,30 @@ fn structure_errors_are_rejected() {
         "forces[0].force",
         "[NaN, 0.0, 0.0]",
     );
+}
+
+/// The first ```toml block of a Markdown or doc-comment text.
+fn first_toml_block(text: &str) -> String {
+    let start = text.find("```toml\n").expect("a toml block") + "```toml\n".len();
+    let len = text[start..].find("```").unwrap();
+    text[start..start + len].to_owned()
+}
+
+#[test]
+fn documented_scene_examples_build() {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let module = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/src/scene/mod.rs")).unwrap();
+    let module: String = module
+        .lines()
+        .filter_map(|l| l.strip_prefix("//! ").or(l.strip_prefix("//!")))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    for (origin, text) in [("README.md", first_toml_block(&readme)), ("scene/mod.rs", first_toml_block(&module))] {
+        let spec = SceneSpec::from_toml(&text, Path::new(origin)).unwrap_or_else(|e| panic!("{e}"));
+        let s = spec.build().unwrap_or_else(|e| panic!("{origin}: {e}"));
+        assert_eq!(s.len(), 80, "{origin}");
+        assert!(s.particles.is_pinned(0) && s.particles.is_pinned(9), "{origin}");
+        assert_eq!(s.particles.position[9], DVec3::new(0.7, 0.1, 0.0), "{origin}");
+        assert_eq!(s.particles.external_force[75], DVec3::new(0.0, 0.0, 2.0), "{origin}");
+    }
 }

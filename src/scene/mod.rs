@@ -12,7 +12,7 @@
 //!
 //! ```toml
 //! name = "my-cloth"
-//! description = "a 10x8 cloth hanging from two pins moved towards each other"
+//! description = "a 10x8 cloth hanging from its top corners, one moved 0.2 m in and 0.1 m up"
 //! dt = 0.001          # s, time step of one substep (> 0)
 //! substeps = 10       # substeps per frame (default 1)
 //! frames = 300        # frames a plain `simulate` runs (default 100)
@@ -35,7 +35,7 @@
 //!
 //! [[pins]]            # pin a particle; `position` (m) optionally prescribes where
 //! particle = 9
-//! position = [0.7, 0.0, 0.0]
+//! position = [0.7, 0.1, 0.0]
 //! ```
 //!
 //! * `[spring1d]`: `mass`, `stiffness`, `damping`, `rest_length`, `stretch` (the initial
