@@ -228,20 +228,20 @@ pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
         s.stretch = d;
         let mut system = spec.build()?;
         stepper.prepare(&system, dt)?;
-        let (mut e, mut v) = spring_state(&system);
+        let (mut e, mut v, _) = spring_state(&system);
         for step in 0..info.steps {
             stepper.step(&mut system, dt);
-            let (e1, v1) = spring_state(&system);
-            if !(e1.is_finite() && v1.is_finite() && e1 > -info.rest_length) {
+            let (e1, v1, on_side) = spring_state(&system);
+            if !(e1.is_finite() && v1.is_finite() && on_side) {
                 return Err(Error::invalid(
-                    format!("stretches[{n}]"),
-                    d,
+                    "stiffness",
+                    info.stiffness,
                     format!(
-                        "the trajectory left the linear domain at step {} (e = {e1:e}, v = {v1:e}): \
-                         semi-implicit Euler is unstable or too coarse for k = {}, dt = {dt}, m = {}",
+                        "the trajectory of stretches[{n}] = {d} passed the anchor (left the linear domain) at step {} \
+                         (e = {e1:e}, v = {v1:e}): semi-implicit Euler is unstable or too coarse for \
+                         k dt²/m = {:e}; lower dt or k",
                         step + 1,
-                        info.stiffness,
-                        info.mass
+                        info.stiffness * dt * dt / info.mass
                     ),
                 ));
             }
@@ -260,14 +260,16 @@ pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
     Ok(Dataset { info: info.clone(), samples })
 }
 
-/// Elongation `|x₁ − x₀| − L` and elongation rate `(v₁ − v₀)·u` of the system's spring 0.
-fn spring_state(system: &System) -> (f64, f64) {
+/// Elongation `|x₁ − x₀| − L` and elongation rate `(v₁ − v₀)·u` of the system's spring 0,
+/// and whether the particle is still on its starting side (+x) of the anchor, where `e` is
+/// linear in its position.
+fn spring_state(system: &System) -> (f64, f64, bool) {
     let (i, j) = (system.springs.i[0] as usize, system.springs.j[0] as usize);
     let ps = &system.particles;
     let d = ps.position[i] - ps.position[j];
     let len = d.length();
     let u = d / len;
-    (len - system.springs.rest_length[0], (ps.velocity[i] - ps.velocity[j]).dot(u))
+    (len - system.springs.rest_length[0], (ps.velocity[i] - ps.velocity[j]).dot(u), d.x > 0.0)
 }
 
 /// The data file format, chosen by the file extension.

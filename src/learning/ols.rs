@@ -220,7 +220,7 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
     let mut scale = [1.0; 2];
     for (j, name) in [(0, "e"), (1, "v")] {
         let (mean, std) = mean_std(samples.iter().map(|s| s[j]));
-        if !(std > 1e-12 * mean.abs()) {
+        if std.is_nan() || std <= 1e-12 * mean.abs() {
             return Err(Error::Fit(format!(
                 "rank-deficient data: column {name} is constant ({name} = {mean:e} in all {n} samples), so its \
                  coefficient is undetermined; a trajectory that starts at rest never moves: use a non-zero stretch"
@@ -240,7 +240,7 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
     let r = qr.r();
     let sv = singular_values(&r);
     let scaled_condition_number = sv[0] / sv[2];
-    if !(sv[2] >= settings.rcond * sv[0]) {
+    if sv[2].is_nan() || sv[2] < settings.rcond * sv[0] {
         return Err(Error::Fit(format!(
             "rank-deficient data: the design matrix [1, e, v] has σ_min/σ_max = {:.3e} < rcond = {:e}: e and v are \
              (nearly) collinear, so their coefficients are undetermined; use trajectories that cover varied \
