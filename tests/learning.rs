@@ -457,3 +457,41 @@ fn cli_errors_are_clean() {
     assert!(err.contains("rank-deficient") && err.contains("column e is constant"), "{err}");
     assert!(!d.join("m.json").exists());
 }
+
+// ---- property tests: exact round trips of arbitrary finite floats ------------------------------
+
+mod prop {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn finite() -> impl Strategy<Value = f64> {
+        proptest::num::f64::NORMAL | proptest::num::f64::SUBNORMAL | proptest::num::f64::ZERO
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        #[test]
+        fn csv_npy_round_trip(rows in proptest::collection::vec(proptest::array::uniform4(finite()), 1..20)) {
+            let text = {
+                let dir = tempfile::tempdir().unwrap();
+                let csv = dir.path().join("p.csv");
+                write_csv(&csv, &rows).unwrap();
+                prop_assert_eq!(bits(&read_samples(&csv).unwrap()), bits(&rows));
+                std::fs::read_to_string(&csv).unwrap()
+            };
+            prop_assert!(text.starts_with("e,v,de,dv\n"));
+            prop_assert_eq!(bits(&npy::parse(&npy::to_bytes(&rows)).unwrap()), bits(&rows));
+        }
+
+        #[test]
+        fn model_json_round_trip(c in proptest::array::uniform3(finite()), d in proptest::array::uniform3(finite())) {
+            let mut fit = fit_one(&small(100.0));
+            fit.spring.coefficients = [c, d];
+            let back = LinearFit::from_json(&fit.to_json().unwrap(), "p").unwrap();
+            for (a, b) in back.spring.coefficients.iter().flatten().zip(fit.spring.coefficients.iter().flatten()) {
+                prop_assert_eq!(a.to_bits(), b.to_bits());
+            }
+        }
+    }
+}
