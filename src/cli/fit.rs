@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long)]
     no_scale: bool,
     /// Reject data whose design matrix has σ_min/σ_max below this.
-    #[arg(long, default_value_t = OlsSettings::default().rcond, allow_negative_numbers = true)]
+    #[arg(long, default_value = "1e-10", allow_negative_numbers = true)]
     rcond: f64,
 }
 

@@ -41,7 +41,9 @@ pub struct Args {
     /// Seed of the noise generator [default: 0].
     #[arg(long)]
     seed: Option<u64>,
-    /// Output file, `.csv` or `.npy` (the extension chooses the format).
+    /// Output file, `.csv` or `.npy` (the extension chooses the format). With several
+    /// stiffnesses, one file per stiffness named `STEM_k{K}.EXT` beside it. Each data file gets
+    /// a settings sidecar `FILE.json`.
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
 }
