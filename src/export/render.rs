@@ -549,7 +549,9 @@ fn downsample(t: &Target, ss: usize, pw: u32, ph: u32, (y_offset, image_h): (u32
 #[must_use]
 pub fn format_tick(v: f64, span: f64) -> String {
     let a = v.abs();
-    if v == 0.0 || (1e-2..1e4).contains(&a) {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-2..1e4).contains(&a) {
         let digits = (2.0 - span.abs().max(1e-300).log10().floor()).clamp(0.0, 6.0) as usize;
         format!("{v:.digits$}")
     } else {
@@ -635,7 +637,7 @@ mod tests {
 
     #[test]
     fn ticks() {
-        assert_eq!(format_tick(0.0, 1.0), "0.00");
+        assert_eq!(format_tick(0.0, 1e-15), "0");
         assert_eq!(format_tick(0.5, 1.0), "0.50");
         assert_eq!(format_tick(12.0, 100.0), "12");
         assert_eq!(format_tick(1.5e-5, 1e-5), "1.50e-5");
