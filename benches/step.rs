@@ -1,1 +1,40 @@
-fn main() {}
+//! Criterion benchmarks of one step: `cargo bench --bench step` (full), or
+//! `cargo bench --bench step -- --test` (each benchmark once: what CI runs).
+//!
+//! Benchmark ids are `step/<scene>/<method>/<threads>t`. Each runs in a dedicated rayon pool of
+//! that many threads. `regcloth bench` covers the same cases plus the 512² and 1024² cloths,
+//! with a table and JSON output.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use regcloth::experiments::bench::{all_threads, thread_pool, Method};
+use regcloth::scene;
+use std::time::Duration;
+
+fn step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("step");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    let mut threads = vec![1, all_threads()];
+    threads.dedup();
+    for name in ["warp-cloth-32", "warp-cloth-64", "warp-cloth-128", "cloth-256x256"] {
+        let spec = scene::load(name).expect("built-in scene");
+        let system = spec.build().expect("valid scene");
+        group.throughput(Throughput::Elements(system.springs.len() as u64));
+        for method in Method::ALL {
+            for &t in &threads {
+                if method == Method::MsmSimple && t > 1 {
+                    continue; // serial by design
+                }
+                let pool = thread_pool(t).expect("thread pool");
+                let mut sys = system.clone();
+                let mut stepper = method.stepper(&spec).expect("stepper");
+                stepper.prepare(&sys, spec.dt).expect("prepare");
+                let id = BenchmarkId::new(format!("{name}/{}", method.name()), format!("{t}t"));
+                group.bench_function(id, |b| pool.install(|| b.iter(|| stepper.step(&mut sys, spec.dt))));
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step);
+criterion_main!(benches);

@@ -1,10 +1,126 @@
-//! Not built yet: see the issue that owns this subcommand.
+//! `regcloth bench`: time the steppers on the benchmark scenes.
+//!
+//! Prints a table, or with `--json` one JSON object per case (one line each). See
+//! `regcloth::experiments::bench` for what is timed and how.
 
-/// Arguments.
+use regcloth::experiments::bench::{self, Method, Timing};
+
+/// Arguments of `regcloth bench`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenes, comma-separated (built-in names or scene files). Default: warp-cloth-32,
+    /// warp-cloth-64, warp-cloth-128, cloth-256x256, cloth-512x512, cloth-1024x1024
+    /// (with --quick: warp-cloth-32, warp-cloth-64).
+    #[arg(long, value_delimiter = ',')]
+    scenes: Vec<String>,
+    /// Methods, comma-separated: msm-semi-implicit, msm-per-spring, msm-per-particle,
+    /// msm-simple. Default: msm-semi-implicit.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<Method>,
+    /// Thread counts, comma-separated; `all` is every available core. Default: 1,all.
+    #[arg(long, value_delimiter = ',')]
+    threads: Vec<String>,
+    /// Samples per case; the reported time is their median (default 15, 3 with --quick).
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Shortest sample, ms (default 50, 5 with --quick).
+    #[arg(long)]
+    min_sample_ms: Option<f64>,
+    /// Few samples on the small scenes only (what CI runs).
+    #[arg(long)]
+    quick: bool,
+    /// One JSON object per case instead of a table.
+    #[arg(long)]
+    json: bool,
+    /// Also measure the memory bandwidth (a large copy) and print it.
+    #[arg(long)]
+    bandwidth: bool,
+}
 
-/// Runs the subcommand.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not built yet")
+fn parse_threads(list: &[String]) -> anyhow::Result<Vec<usize>> {
+    let all = bench::all_threads();
+    let mut out = Vec::new();
+    let defaults = ["1".to_owned(), "all".to_owned()];
+    for t in if list.is_empty() { &defaults[..] } else { list } {
+        let n = if t == "all" {
+            all
+        } else {
+            match t.parse::<usize>() {
+                Ok(n) if n >= 1 => n,
+                _ => anyhow::bail!("invalid --threads = {t}: expected a positive integer or `all`"),
+            }
+        };
+        if !out.contains(&n) {
+            out.push(n);
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `regcloth bench`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let mut timing = if args.quick { Timing::quick() } else { Timing::default() };
+    if let Some(s) = args.samples {
+        timing.samples = s;
+    }
+    if let Some(ms) = args.min_sample_ms {
+        timing.min_sample_ms = ms;
+    }
+    timing.check()?;
+    let scenes: Vec<String> = if !args.scenes.is_empty() {
+        args.scenes.clone()
+    } else if args.quick {
+        bench::QUICK_SCENES.iter().map(|s| (*s).to_owned()).collect()
+    } else {
+        bench::DEFAULT_SCENES.iter().map(|s| (*s).to_owned()).collect()
+    };
+    for s in &scenes {
+        regcloth::scene::load(s)?; // fail on a bad name before timing anything
+    }
+    let methods = if args.methods.is_empty() { Method::DEFAULT.to_vec() } else { args.methods.clone() };
+    let threads = parse_threads(&args.threads)?;
+    if args.bandwidth {
+        let bw = bench::copy_bandwidth(256 << 20, 5);
+        if args.json {
+            println!("{}", serde_json::json!({ "memory_copy_bytes_per_s": bw, "buffer_bytes": 256u64 << 20 }));
+        } else {
+            println!("memory bandwidth (copy of 256 MiB, read + write, one thread): {:.1} GB/s", bw * 1e-9);
+        }
+    }
+    if !args.json {
+        println!(
+            "{:<17} {:<18} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
+            "scene", "method", "thr", "particles", "springs", "ms/step", "min", "ms/frame", "springs/s", "speedup"
+        );
+    }
+    let mut one_thread: Vec<(String, Method, f64)> = Vec::new();
+    for case in bench::cases(&scenes, &methods, &threads) {
+        let r = bench::run_case(&case, &timing)?;
+        if args.json {
+            println!("{}", serde_json::to_string(&r)?);
+            continue;
+        }
+        if case.threads == 1 {
+            one_thread.push((case.scene.clone(), case.method, r.ms_per_step));
+        }
+        let speedup = one_thread
+            .iter()
+            .find(|(s, m, _)| *s == case.scene && *m == case.method)
+            .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
+        println!(
+            "{:<17} {:<18} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
+            r.scene,
+            r.method.name(),
+            r.threads,
+            r.particles,
+            r.springs,
+            r.ms_per_step,
+            r.min_ms_per_step,
+            r.ms_per_frame,
+            r.spring_updates_per_s,
+            speedup,
+            if r.finite { "" } else { "  (diverged: timing meaningless)" }
+        );
+    }
+    Ok(())
 }

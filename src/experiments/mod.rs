@@ -1,1 +1,3 @@
 //! Experiments: stiffness measurement, run comparison and the paper reproduction.
+
+pub mod bench;

@@ -6,14 +6,15 @@
 //!
 //! | stepper | file | method |
 //! |---|---|---|
-//! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference) |
+//! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference), parallel; [`SimpleSemiImplicitEuler`] is its plain serial twin |
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
 
 mod explicit_euler;
+pub mod kernels;
 mod semi_implicit_euler;
 
 pub use explicit_euler::ExplicitEuler;
-pub use semi_implicit_euler::SemiImplicitEuler;
+pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
 
 use crate::error::{Error, Result};
 use crate::system::System;

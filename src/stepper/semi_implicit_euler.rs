@@ -5,25 +5,37 @@
 //! x(t+Δt) = x(t) + Δt v(t+Δt)
 //! ```
 //!
-//! For one 1D spring of mass m this is the paper's eqs. 1–2. Stages of a step:
-//! 1. spring forces gathered per particle over the adjacency (fixed order, thread-independent);
-//! 2. velocity kick with spring and external forces, skipping pinned particles;
-//! 3. position drift with the new velocity.
+//! For one 1D spring of mass m this is the paper's eqs. 1–2. Pinned particles (inverse mass
+//! zero) never move. Two implementations give the same bits:
+//!
+//! * [`SimpleSemiImplicitEuler`]: the plain reference. Spring forces gathered per particle
+//!   over the adjacency by [`System::spring_forces_into`], then a serial kick and drift.
+//! * [`SemiImplicitEuler`]: the fast stepper every command uses. It runs on the current rayon
+//!   pool and picks one of two exact methods (see [`super::kernels`]):
+//!   [`Strategy::PerSpring`] computes each spring once into a buffer and gathers it,
+//!   [`Strategy::PerParticle`] has each particle evaluate its own springs and fuses the kick
+//!   and drift into that gather. [`Strategy::Auto`] (the default) uses the first while the
+//!   spring buffer fits in cache and the second beyond.
+//!
+//! Both are bit-identical to the simple path and for any number of threads: every sum runs in
+//! the fixed adjacency order and belongs to one particle, whatever thread computes it.
+//! `tests/perf_equivalence.rs` checks both claims.
 
+use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::Stepper;
 use crate::error::Result;
 use crate::system::System;
 use glam::DVec3;
 
-/// Semi-implicit Euler. Owns one per-particle force buffer.
+/// The simple reference semi-implicit Euler: serial, one per-particle force buffer.
 #[derive(Debug, Default, Clone)]
-pub struct SemiImplicitEuler {
+pub struct SimpleSemiImplicitEuler {
     force: Vec<DVec3>,
 }
 
-impl Stepper for SemiImplicitEuler {
+impl Stepper for SimpleSemiImplicitEuler {
     fn name(&self) -> &'static str {
-        "msm-semi-implicit"
+        "msm-semi-implicit-simple"
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
@@ -45,5 +57,176 @@ impl Stepper for SemiImplicitEuler {
             ps.velocity[p] += dt * w * f;
             ps.position[p] += dt * ps.velocity[p];
         }
+    }
+}
+
+/// How [`SemiImplicitEuler`] gets the spring forces. All give the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Strategy {
+    /// [`Strategy::PerSpring`] while the per-spring force buffer is at most
+    /// [`AUTO_PER_SPRING_MAX_BYTES`], [`Strategy::PerParticle`] beyond.
+    #[default]
+    Auto,
+    /// Each spring once into a buffer, then a per-particle signed gather with kick and drift.
+    PerSpring,
+    /// Each particle evaluates its own springs (each spring twice), kick and drift fused,
+    /// into a second state buffer that is then swapped in.
+    PerParticle,
+}
+
+/// Largest per-spring force buffer (24 bytes a spring) for which [`Strategy::Auto`] computes
+/// each spring once: about half of this machine's 2 MiB of L2 cache per core, times the two
+/// cores.
+pub const AUTO_PER_SPRING_MAX_BYTES: usize = 4 << 20;
+
+/// The fast semi-implicit Euler. Owns its layout and scratch buffers; `step` does not
+/// allocate.
+///
+/// `prepare` reads the springs' parameters and topology into its [`StepLayout`]: call it again
+/// (as [`crate::Simulation::new`] does) after changing them. Particle masses, pins and
+/// external forces are read at every step.
+#[derive(Debug, Default, Clone)]
+pub struct SemiImplicitEuler {
+    strategy: Strategy,
+    force_plain: bool,
+    chosen: Option<Strategy>,
+    layout: StepLayout,
+    spring_force: SpringForces,
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
+}
+
+impl SemiImplicitEuler {
+    /// A stepper with a fixed strategy (benchmarks and tests).
+    #[must_use]
+    pub fn with_strategy(strategy: Strategy) -> Self {
+        SemiImplicitEuler { strategy, ..Default::default() }
+    }
+
+    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
+    /// Takes effect at the next `prepare`.
+    #[must_use]
+    pub fn plain_kernels(mut self) -> Self {
+        self.force_plain = true;
+        self
+    }
+
+    /// The strategy `prepare` settled on (`None` before the first `prepare`).
+    #[must_use]
+    pub fn chosen_strategy(&self) -> Option<Strategy> {
+        self.chosen
+    }
+
+    fn step_per_spring(&mut self, system: &mut System, dt: f64) {
+        let layout = &self.layout;
+        {
+            let (x, v) = (&system.particles.position, &system.particles.velocity);
+            let springs = &system.springs;
+            let f = &mut self.spring_force;
+            kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
+                kernels::spring_pass(layout.isa, first, fx, fy, fz, springs, &layout.classes, x, v);
+            });
+        }
+        let gravity = system.gravity;
+        let adj = &system.adjacency;
+        let ps = &mut system.particles;
+        let (mass, inv_mass, ext) = (&ps.mass, &ps.inv_mass, &ps.external_force);
+        let force = &self.spring_force;
+        kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                let w = inv_mass[p];
+                if w == 0.0 {
+                    continue;
+                }
+                let f = kernels::gather_signed(&layout.signed_spring[adj.range(p)], force);
+                (xs[k], vs[k]) = kernels::kick_drift(xs[k], vs[k], f, mass[p], w, ext[p], gravity, dt);
+            }
+        });
+    }
+
+    fn step_per_particle(&mut self, system: &mut System, dt: f64) {
+        let layout = &self.layout;
+        let gravity = system.gravity;
+        let adj = &system.adjacency;
+        let ps = &system.particles;
+        let (x, v) = (&ps.position, &ps.velocity);
+        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                let (xp, vp) = (x[p], v[p]);
+                let w = ps.inv_mass[p];
+                if w == 0.0 {
+                    (xs[k], vs[k]) = (xp, vp);
+                    continue;
+                }
+                let nb = &layout.neighbours[adj.range(p)];
+                let f = kernels::gather_twice(layout.isa, xp, vp, nb, x, v, &layout.classes.classes);
+                (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
+            }
+        });
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+    }
+}
+
+impl Stepper for SemiImplicitEuler {
+    fn name(&self) -> &'static str {
+        "msm-semi-implicit"
+    }
+
+    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
+        super::check_dt(dt)?;
+        self.prepare_layout(system)
+    }
+
+    fn step(&mut self, system: &mut System, dt: f64) {
+        if !self.fits(system) {
+            // Not prepared for this system: prepare now (allocates, once) rather than fail.
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        match self.chosen {
+            Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
+            _ => self.step_per_particle(system, dt),
+        }
+    }
+}
+
+impl SemiImplicitEuler {
+    /// True if the layout and buffers were built for a system of this shape.
+    fn fits(&self, system: &System) -> bool {
+        let buffers = match self.chosen {
+            Some(Strategy::PerSpring) => self.spring_force.len() == system.springs.len(),
+            Some(_) => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
+            None => false,
+        };
+        buffers
+            && self.layout.neighbours.len() == system.adjacency.spring.len()
+            && self.layout.classes.of_spring.len() == system.springs.len()
+    }
+
+    fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        self.layout = StepLayout::build(system)?;
+        if self.force_plain {
+            self.layout.isa = Isa::Plain;
+        }
+        let chosen = match self.strategy {
+            Strategy::Auto if system.springs.len() * std::mem::size_of::<DVec3>() <= AUTO_PER_SPRING_MAX_BYTES => {
+                Strategy::PerSpring
+            }
+            Strategy::Auto => Strategy::PerParticle,
+            s => s,
+        };
+        self.chosen = Some(chosen);
+        let (n, m) = match chosen {
+            Strategy::PerSpring => (0, system.springs.len()),
+            _ => (system.len(), 0),
+        };
+        self.spring_force.resize(m);
+        self.next_position.clear();
+        self.next_position.resize(n, DVec3::ZERO);
+        self.next_velocity.clear();
+        self.next_velocity.resize(n, DVec3::ZERO);
+        Ok(())
     }
 }

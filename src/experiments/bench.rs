@@ -1,0 +1,339 @@
+//! Step-speed benchmark: the library side of `regcloth bench`.
+//!
+//! A [`Case`] is a scene, a [`Method`] and a thread count. [`run_case`] builds the scene,
+//! builds a dedicated rayon pool of that many threads and, inside it (`pool.install`), warms
+//! the stepper up, picks how many steps one sample times so that a sample lasts at least
+//! [`Timing::min_sample_ms`], and times [`Timing::samples`] samples with
+//! [`std::time::Instant`]. The result is the **median** ms per step over the samples, with
+//! the minimum and every sample kept.
+//!
+//! Only `Stepper::step` is timed: no divergence guard, no recording. A result also says
+//! whether the state was still finite at the end, so a diverging (meaningless) timing shows.
+//!
+//! * `ms_per_frame = ms_per_step × substeps` (the scene's substeps: 16 for the Warp scenes,
+//!   which is how Warp's `benchmark_cloth.py` reports its time);
+//! * `spring_updates_per_s = springs / (ms_per_step / 1000)`.
+//!
+//! Tests never assert on times: timings depend on the machine and its load.
+
+use crate::error::{Error, Result};
+use crate::scene::{self, SceneSpec};
+use crate::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
+use std::time::Instant;
+
+/// The scenes of the full benchmark, smallest first.
+pub const DEFAULT_SCENES: [&str; 6] =
+    ["warp-cloth-32", "warp-cloth-64", "warp-cloth-128", "cloth-256x256", "cloth-512x512", "cloth-1024x1024"];
+
+/// The scenes of `--quick` (what CI runs).
+pub const QUICK_SCENES: [&str; 2] = ["warp-cloth-32", "warp-cloth-64"];
+
+/// A stepping method that can be benchmarked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The fast reference semi-implicit Euler, as every command uses it ([`Strategy::Auto`]).
+    MsmSemiImplicit,
+    /// The fast reference with [`Strategy::PerSpring`] forced.
+    MsmPerSpring,
+    /// The fast reference with [`Strategy::PerParticle`] forced.
+    MsmPerParticle,
+    /// The simple serial reference, [`SimpleSemiImplicitEuler`].
+    MsmSimple,
+}
+
+impl Method {
+    /// Every method, in table order.
+    pub const ALL: [Method; 4] =
+        [Method::MsmSemiImplicit, Method::MsmPerSpring, Method::MsmPerParticle, Method::MsmSimple];
+
+    /// The methods of the default benchmark.
+    pub const DEFAULT: [Method; 1] = [Method::MsmSemiImplicit];
+
+    /// The name on the command line and in results.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::MsmSemiImplicit => "msm-semi-implicit",
+            Method::MsmPerSpring => "msm-per-spring",
+            Method::MsmPerParticle => "msm-per-particle",
+            Method::MsmSimple => "msm-simple",
+        }
+    }
+
+    /// A stepper of this method for `spec`.
+    pub fn stepper(self, _spec: &SceneSpec) -> Result<Box<dyn Stepper>> {
+        Ok(match self {
+            Method::MsmSemiImplicit => Box::new(SemiImplicitEuler::default()),
+            Method::MsmPerSpring => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
+            Method::MsmPerParticle => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
+            Method::MsmSimple => Box::new(SimpleSemiImplicitEuler::default()),
+        })
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+            Error::invalid("method", s, format!("expected one of {}", names.join(", ")))
+        })
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How long and how often to time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Timing {
+    /// Samples per case; the result is their median. Default 15.
+    pub samples: usize,
+    /// Shortest wall time of one sample, ms; a sample runs as many whole steps as that
+    /// takes (at least one). Default 50.
+    pub min_sample_ms: f64,
+    /// Wall time spent stepping before timing, ms (at least one step). Default 300.
+    pub warmup_ms: f64,
+}
+
+impl Default for Timing {
+    fn default() -> Self {
+        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0 }
+    }
+}
+
+impl Timing {
+    /// The short timing of `--quick`: 3 samples of at least 5 ms after 20 ms of warm-up.
+    #[must_use]
+    pub fn quick() -> Self {
+        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0 }
+    }
+
+    /// Checks the fields.
+    pub fn check(&self) -> Result<()> {
+        if self.samples == 0 {
+            return Err(Error::invalid("samples", 0, "must be at least 1"));
+        }
+        for (name, v) in [("min_sample_ms", self.min_sample_ms), ("warmup_ms", self.warmup_ms)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(name, v, "must be a non-negative number of milliseconds"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One benchmark case.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Case {
+    /// A built-in scene name or a scene file.
+    pub scene: String,
+    /// The stepping method.
+    pub method: Method,
+    /// Threads of the dedicated pool (≥ 1).
+    pub threads: usize,
+}
+
+/// The timing of one case. `ms_per_step` is the median over the samples.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CaseResult {
+    /// Scene name.
+    pub scene: String,
+    /// Method name.
+    pub method: Method,
+    /// Threads of the pool.
+    pub threads: usize,
+    /// Particles of the scene.
+    pub particles: usize,
+    /// Springs of the scene.
+    pub springs: usize,
+    /// Substeps per frame of the scene.
+    pub substeps: usize,
+    /// Median wall time of one step, ms.
+    pub ms_per_step: f64,
+    /// `ms_per_step × substeps`, ms.
+    pub ms_per_frame: f64,
+    /// Springs updated per second at the median: `springs / ms_per_step × 1000`.
+    pub spring_updates_per_s: f64,
+    /// Median ms per step (the same as `ms_per_step`).
+    pub median_ms_per_step: f64,
+    /// Fastest sample, ms per step.
+    pub min_ms_per_step: f64,
+    /// Number of samples.
+    pub samples: usize,
+    /// Steps timed by each sample.
+    pub steps_per_sample: usize,
+    /// Every sample, ms per step, in the order they ran.
+    pub sample_ms_per_step: Vec<f64>,
+    /// Whether every position and velocity was finite after the last sample.
+    pub finite: bool,
+}
+
+/// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
+#[must_use]
+pub fn median(values: &[f64]) -> f64 {
+    if values.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// A dedicated rayon pool of `threads` threads.
+pub fn thread_pool(threads: usize) -> Result<rayon::ThreadPool> {
+    if threads == 0 {
+        return Err(Error::invalid("threads", 0, "must be at least 1"));
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::invalid("threads", threads, format!("cannot start a thread pool: {e}")))
+}
+
+/// The number of threads "all threads" means here: the available parallelism.
+#[must_use]
+pub fn all_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Times one case.
+pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
+    timing.check()?;
+    let spec = scene::load(&case.scene)?;
+    let mut system = spec.build()?;
+    let mut stepper = case.method.stepper(&spec)?;
+    let pool = thread_pool(case.threads)?;
+    let dt = spec.dt;
+    let (samples, steps_per_sample) = pool.install(|| -> Result<(Vec<f64>, usize)> {
+        stepper.prepare(&system, dt)?;
+        // Warm-up: caches, page faults, thread wake-up, and a first estimate of a step.
+        let start = Instant::now();
+        let mut steps = 0usize;
+        loop {
+            stepper.step(&mut system, dt);
+            steps += 1;
+            if start.elapsed().as_secs_f64() * 1e3 >= timing.warmup_ms {
+                break;
+            }
+        }
+        let per_step_ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
+        let steps_per_sample = ((timing.min_sample_ms / per_step_ms).ceil() as usize).max(1);
+        let mut samples = Vec::with_capacity(timing.samples);
+        for _ in 0..timing.samples {
+            let t = Instant::now();
+            for _ in 0..steps_per_sample {
+                stepper.step(&mut system, dt);
+            }
+            samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
+        }
+        Ok((samples, steps_per_sample))
+    })?;
+    let ps = &system.particles;
+    let finite = ps.position.iter().chain(&ps.velocity).all(|x| x.is_finite());
+    let ms = median(&samples);
+    let min = samples.iter().copied().fold(f64::INFINITY, f64::min);
+    Ok(CaseResult {
+        scene: spec.name.clone(),
+        method: case.method,
+        threads: case.threads,
+        particles: system.len(),
+        springs: system.springs.len(),
+        substeps: spec.substeps,
+        ms_per_step: ms,
+        ms_per_frame: ms * spec.substeps as f64,
+        spring_updates_per_s: system.springs.len() as f64 / (ms * 1e-3),
+        median_ms_per_step: ms,
+        min_ms_per_step: min,
+        samples: samples.len(),
+        steps_per_sample,
+        sample_ms_per_step: samples,
+        finite,
+    })
+}
+
+/// Every combination of `scenes × methods × threads`, in that nesting order.
+#[must_use]
+pub fn cases(scenes: &[String], methods: &[Method], threads: &[usize]) -> Vec<Case> {
+    let mut out = Vec::new();
+    for scene in scenes {
+        for &method in methods {
+            for &t in threads {
+                out.push(Case { scene: scene.clone(), method, threads: t });
+            }
+        }
+    }
+    out
+}
+
+/// Memory bandwidth of a large copy (a STREAM-like "copy" kernel): bytes read plus bytes
+/// written per second, best of `repeats`, on the current thread. `bytes` is the size of each
+/// of the two buffers.
+#[must_use]
+pub fn copy_bandwidth(bytes: usize, repeats: usize) -> f64 {
+    let n = (bytes / 8).max(1);
+    let src: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let mut dst = vec![0.0f64; n];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        dst.copy_from_slice(&src);
+        std::hint::black_box(&mut dst);
+        best = best.min(t.elapsed().as_secs_f64());
+    }
+    2.0 * (n * 8) as f64 / best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_counts() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+        assert!(median(&[]).is_nan());
+    }
+
+    #[test]
+    fn method_names_round_trip() {
+        for m in Method::ALL {
+            assert_eq!(m.name().parse::<Method>().unwrap(), m);
+        }
+        let err = "msm-fast".parse::<Method>().unwrap_err().to_string();
+        assert!(err.contains("msm-fast") && err.contains("msm-semi-implicit"), "{err}");
+    }
+
+    #[test]
+    fn a_quick_case_reports_consistent_fields() {
+        let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 2 };
+        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0 };
+        let r = run_case(&case, &timing).unwrap();
+        assert_eq!(r.particles, 32 * 32);
+        assert_eq!(r.samples, 3);
+        assert_eq!(r.sample_ms_per_step.len(), 3);
+        assert!(r.finite);
+        assert_eq!(r.ms_per_step, median(&r.sample_ms_per_step));
+        assert!((r.ms_per_frame - 16.0 * r.ms_per_step).abs() <= 1e-12 * r.ms_per_frame);
+        assert!(r.min_ms_per_step <= r.ms_per_step);
+        assert!((r.spring_updates_per_s * r.ms_per_step * 1e-3 / r.springs as f64 - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zero_threads_and_samples_are_rejected() {
+        let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 0 };
+        assert!(run_case(&case, &Timing::quick()).unwrap_err().to_string().contains("threads"));
+        let case = Case { threads: 1, ..case };
+        let timing = Timing { samples: 0, ..Timing::quick() };
+        assert!(run_case(&case, &timing).unwrap_err().to_string().contains("samples"));
+    }
+}

@@ -1,0 +1,146 @@
+//! The fast steppers against the simple ones, and against themselves on 1, 2 and 4 threads.
+//!
+//! Both claims are bit-identity: the fast semi-implicit Euler evaluates the reference formula
+//! with the same operations in the same order, and every per-particle sum runs in adjacency
+//! order whatever thread computes it.
+
+use glam::DVec3;
+use regcloth::experiments::bench::thread_pool;
+use regcloth::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
+use regcloth::{scene, System};
+
+fn bits(v: &[DVec3]) -> Vec<[u64; 3]> {
+    v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
+}
+
+/// A cloth in motion: the scene with a deterministic velocity field, so that every spring is
+/// stretched and damped from the first step.
+fn moving_cloth(name: &str) -> (System, f64) {
+    let spec = scene::load(name).unwrap();
+    let mut sys = spec.build().unwrap();
+    for p in 0..sys.len() {
+        if !sys.particles.is_pinned(p) {
+            let t = p as f64;
+            sys.particles.velocity[p] = 0.3 * DVec3::new((t * 0.37).sin(), (t * 0.11).cos(), (t * 0.73).sin());
+        }
+    }
+    (sys, spec.dt)
+}
+
+fn run(mut stepper: impl Stepper, mut sys: System, dt: f64, steps: usize, threads: usize) -> System {
+    let pool = thread_pool(threads).unwrap();
+    pool.install(|| {
+        stepper.prepare(&sys, dt).unwrap();
+        for _ in 0..steps {
+            stepper.step(&mut sys, dt);
+        }
+    });
+    sys
+}
+
+fn assert_same(a: &System, b: &System, what: &str) {
+    assert!(a.particles.position.iter().all(|x| x.is_finite()), "{what}: not finite");
+    assert_eq!(bits(&a.particles.position), bits(&b.particles.position), "{what}: positions differ");
+    assert_eq!(bits(&a.particles.velocity), bits(&b.particles.velocity), "{what}: velocities differ");
+}
+
+fn fast_variants() -> Vec<(&'static str, SemiImplicitEuler)> {
+    vec![
+        ("auto", SemiImplicitEuler::default()),
+        ("per-spring", SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
+        ("per-particle", SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
+        ("per-spring plain", SemiImplicitEuler::with_strategy(Strategy::PerSpring).plain_kernels()),
+        ("per-particle plain", SemiImplicitEuler::with_strategy(Strategy::PerParticle).plain_kernels()),
+    ]
+}
+
+#[test]
+fn fast_equals_simple_bit_for_bit_on_cloths_and_ropes() {
+    for name in ["warp-cloth-32", "paper-cloth-25", "rope-10", "cloth-37x23"] {
+        let (sys, dt) = moving_cloth(name);
+        let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), dt, 60, 1);
+        assert_ne!(bits(&simple.particles.position), bits(&sys.particles.position), "{name}: nothing moved");
+        for (label, fast) in fast_variants() {
+            let out = run(fast, sys.clone(), dt, 60, 2);
+            assert_same(&out, &simple, &format!("{name}, {label}"));
+        }
+    }
+}
+
+#[test]
+fn fast_equals_simple_with_external_forces_and_listed_pins() {
+    let text = r#"
+name = "forced"
+dt = 0.002
+gravity = [0.0, -9.81, 0.0]
+[cloth]
+width = 11
+height = 9
+spacing = 0.05
+mass = 0.02
+stiffness = 800.0
+damping = 0.7
+springs = ["structural", "shear", "bend"]
+pins = { list = [0, 5, 10, 60] }
+[[forces]]
+particle = 98
+force = [0.3, 0.1, -0.2]
+[[forces]]
+particle = 40
+force = [-0.1, 0.0, 0.4]
+"#;
+    let spec = scene::SceneSpec::from_toml(text, std::path::Path::new("forced.toml")).unwrap();
+    let sys = spec.build().unwrap();
+    let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), spec.dt, 200, 1);
+    for (label, fast) in fast_variants() {
+        let out = run(fast, sys.clone(), spec.dt, 200, 2);
+        assert_same(&out, &simple, label);
+        for p in [0, 5, 10, 60] {
+            assert_eq!(out.particles.position[p], sys.particles.position[p], "pinned particle {p} moved");
+        }
+    }
+}
+
+/// Heavy: a 256² cloth, large enough to split into many parallel chunks per pass.
+#[test]
+fn results_are_bit_identical_on_1_2_and_4_threads() {
+    let (sys, dt) = moving_cloth(if cfg!(debug_assertions) { "cloth-96x80" } else { "cloth-256x256" });
+    for (label, make) in
+        [("per-spring", Strategy::PerSpring), ("per-particle", Strategy::PerParticle), ("auto", Strategy::Auto)]
+    {
+        let one = run(SemiImplicitEuler::with_strategy(make), sys.clone(), dt, 20, 1);
+        for threads in [2, 4] {
+            let many = run(SemiImplicitEuler::with_strategy(make), sys.clone(), dt, 20, threads);
+            assert_same(&many, &one, &format!("{label}, {threads} threads vs 1"));
+        }
+    }
+    let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), dt, 20, 1);
+    let fast = run(SemiImplicitEuler::default(), sys, dt, 20, 4);
+    assert_same(&fast, &simple, "fast on 4 threads vs simple");
+}
+
+#[test]
+fn auto_strategy_switches_to_per_particle_for_large_scenes() {
+    let small = scene::load("warp-cloth-64").unwrap().build().unwrap();
+    let large = scene::load("cloth-300x300").unwrap().build().unwrap();
+    let mut s = SemiImplicitEuler::default();
+    s.prepare(&small, 1e-3).unwrap();
+    assert_eq!(s.chosen_strategy(), Some(Strategy::PerSpring));
+    s.prepare(&large, 1e-3).unwrap();
+    assert_eq!(s.chosen_strategy(), Some(Strategy::PerParticle));
+}
+
+#[test]
+fn a_stepper_prepared_for_one_system_adapts_to_another() {
+    let (a, dt) = moving_cloth("warp-cloth-32");
+    let (b, _) = moving_cloth("cloth-20x30");
+    let mut fast = SemiImplicitEuler::default();
+    fast.prepare(&a, dt).unwrap();
+    let mut fb = b.clone();
+    fast.step(&mut fb, dt); // not prepared for `b`: rebuilds its layout
+    let mut sb = b.clone();
+    let mut simple = SimpleSemiImplicitEuler::default();
+    simple.prepare(&b, dt).unwrap();
+    simple.step(&mut sb, dt);
+    assert_same(&fb, &sb, "re-prepared on the fly");
+}
