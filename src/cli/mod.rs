@@ -4,14 +4,17 @@
 
 mod bench;
 mod compare;
+pub mod export_args;
 mod fit;
 mod generate;
 mod measure;
 mod progress;
 mod render;
 mod reproduce;
+mod scene_args;
 mod scenes;
 mod simulate;
+mod stepper_args;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -62,6 +65,22 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::View(a) => view::run(a),
         Command::Bench(a) => bench::run(a),
     }
+}
+
+/// The error and its causes on one line, `outer: inner: ...`, skipping a cause whose text
+/// the message already holds (library errors such as `path: io error` print their source).
+pub fn error_message(err: &anyhow::Error) -> String {
+    let mut msg = String::new();
+    for cause in err.chain() {
+        let text = cause.to_string();
+        if msg.is_empty() {
+            msg = text;
+        } else if !msg.contains(&text) {
+            msg.push_str(": ");
+            msg.push_str(&text);
+        }
+    }
+    msg
 }
 
 /// Maps an error to the process exit code.

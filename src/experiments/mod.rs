@@ -1,3 +1,5 @@
 //! Experiments: stiffness measurement, run comparison and the paper reproduction.
 
 pub mod bench;
+pub mod compare;
+pub mod stiffness;
