@@ -26,7 +26,7 @@ fn step(c: &mut Criterion) {
                 }
                 let pool = thread_pool(t).expect("thread pool");
                 let mut sys = system.clone();
-                let mut stepper = method.stepper(&spec).expect("stepper");
+                let mut stepper = method.stepper(&spec, &sys).expect("stepper");
                 stepper.prepare(&sys, spec.dt).expect("prepare");
                 let id = BenchmarkId::new(format!("{name}/{}", method.name()), format!("{t}t"));
                 group.bench_function(id, |b| pool.install(|| b.iter(|| stepper.step(&mut sys, spec.dt))));

@@ -14,7 +14,8 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
     /// Methods, comma-separated: msm-semi-implicit, msm-per-spring, msm-per-particle,
-    /// msm-simple. Default: msm-semi-implicit.
+    /// msm-simple, learnt-averaged, learnt-superposed. Default: msm-semi-implicit,
+    /// learnt-averaged, learnt-superposed.
     #[arg(long, value_delimiter = ',')]
     methods: Vec<Method>,
     /// Thread counts, comma-separated; `all` is every available core. Default: 1,all.

@@ -17,8 +17,10 @@
 //! Tests never assert on times: timings depend on the machine and its load.
 
 use crate::error::{Error, Result};
+use crate::learning::{LinearSpring, TrainingFrame};
 use crate::scene::{self, SceneSpec};
-use crate::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
+use crate::stepper::{LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
+use crate::system::System;
 use std::time::Instant;
 
 /// The scenes of the full benchmark, smallest first.
@@ -40,15 +42,25 @@ pub enum Method {
     MsmPerParticle,
     /// The simple serial reference, [`SimpleSemiImplicitEuler`].
     MsmSimple,
+    /// The paper's learnt spring, averaged assembly ([`LearntAveraged`]).
+    LearntAveraged,
+    /// The learnt spring, superposed assembly ([`LearntSuperposed`]).
+    LearntSuperposed,
 }
 
 impl Method {
     /// Every method, in table order.
-    pub const ALL: [Method; 4] =
-        [Method::MsmSemiImplicit, Method::MsmPerSpring, Method::MsmPerParticle, Method::MsmSimple];
+    pub const ALL: [Method; 6] = [
+        Method::MsmSemiImplicit,
+        Method::MsmPerSpring,
+        Method::MsmPerParticle,
+        Method::MsmSimple,
+        Method::LearntAveraged,
+        Method::LearntSuperposed,
+    ];
 
     /// The methods of the default benchmark.
-    pub const DEFAULT: [Method; 1] = [Method::MsmSemiImplicit];
+    pub const DEFAULT: [Method; 3] = [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed];
 
     /// The name on the command line and in results.
     #[must_use]
@@ -58,12 +70,28 @@ impl Method {
             Method::MsmPerSpring => "msm-per-spring",
             Method::MsmPerParticle => "msm-per-particle",
             Method::MsmSimple => "msm-simple",
+            Method::LearntAveraged => "learnt-averaged",
+            Method::LearntSuperposed => "learnt-superposed",
         }
     }
 
-    /// A stepper of this method for `spec`.
-    pub fn stepper(self, _spec: &SceneSpec) -> Result<Box<dyn Stepper>> {
+    /// A stepper of this method for `spec`, whose system is `system`.
+    ///
+    /// The learnt methods get the exact linear map of the system's first spring
+    /// ([`LinearSpring::analytic`] of its `k`, `c`, the scene's `dt`, the first particle's mass
+    /// and the first spring's rest length): what a fit of clean data recovers.
+    pub fn stepper(self, spec: &SceneSpec, system: &System) -> Result<Box<dyn Stepper>> {
+        let model = || -> Result<LinearSpring> {
+            if system.springs.is_empty() {
+                return Err(Error::invalid("scene", &spec.name, "the learnt methods need at least one spring"));
+            }
+            let sp = &system.springs;
+            let frame = TrainingFrame { dt: spec.dt, mass: system.particles.mass[0], rest_length: sp.rest_length[0] };
+            Ok(LinearSpring::analytic(sp.stiffness[0], sp.damping[0], frame))
+        };
         Ok(match self {
+            Method::LearntAveraged => Box::new(LearntAveraged::new(model()?)),
+            Method::LearntSuperposed => Box::new(LearntSuperposed::new(model()?)),
             Method::MsmSemiImplicit => Box::new(SemiImplicitEuler::default()),
             Method::MsmPerSpring => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
             Method::MsmPerParticle => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
@@ -211,7 +239,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     timing.check()?;
     let spec = scene::load(&case.scene)?;
     let mut system = spec.build()?;
-    let mut stepper = case.method.stepper(&spec)?;
+    let mut stepper = case.method.stepper(&spec, &system)?;
     let pool = thread_pool(case.threads)?;
     let dt = spec.dt;
     let (samples, steps_per_sample) = pool.install(|| -> Result<(Vec<f64>, usize)> {
@@ -326,6 +354,16 @@ mod tests {
         assert!((r.ms_per_frame - 16.0 * r.ms_per_step).abs() <= 1e-12 * r.ms_per_frame);
         assert!(r.min_ms_per_step <= r.ms_per_step);
         assert!((r.spring_updates_per_s * r.ms_per_step * 1e-3 / r.springs as f64 - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn every_method_runs_a_quick_case() {
+        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0 };
+        for method in Method::ALL {
+            let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
+            let r = run_case(&case, &timing).unwrap();
+            assert!(r.finite && r.ms_per_step > 0.0, "{method}");
+        }
     }
 
     #[test]
