@@ -1,0 +1,64 @@
+//! `regcloth bench`: the JSON lines carry the documented fields; bad flags are clear errors.
+//! No timing is asserted.
+
+use std::process::Command;
+
+fn bench(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_regcloth")).arg("bench").args(args).output().expect("runs")
+}
+
+#[test]
+fn json_has_one_object_per_case_with_the_documented_fields() {
+    let out = bench(&[
+        "--quick",
+        "--json",
+        "--scenes",
+        "warp-cloth-32",
+        "--methods",
+        "msm-semi-implicit,learnt-superposed",
+        "--threads",
+        "1,2",
+        "--samples",
+        "2",
+        "--min-sample-ms",
+        "0",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 4);
+    for v in &lines {
+        for key in [
+            "scene",
+            "method",
+            "threads",
+            "ms_per_step",
+            "ms_per_frame",
+            "spring_updates_per_s",
+            "median_ms_per_step",
+            "min_ms_per_step",
+            "samples",
+        ] {
+            assert!(v.get(key).is_some(), "missing {key} in {v}");
+        }
+        assert_eq!(v["scene"], "warp-cloth-32");
+        assert_eq!(v["samples"], 2);
+        let (step, frame) = (v["ms_per_step"].as_f64().unwrap(), v["ms_per_frame"].as_f64().unwrap());
+        assert!(step > 0.0 && (frame / step - 16.0).abs() < 1e-9);
+    }
+    let methods: Vec<&str> = lines.iter().map(|v| v["method"].as_str().unwrap()).collect();
+    assert_eq!(methods, ["msm-semi-implicit", "msm-semi-implicit", "learnt-superposed", "learnt-superposed"]);
+}
+
+#[test]
+fn bad_flags_name_the_value() {
+    let out = bench(&["--quick", "--threads", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--threads = 0"));
+    let out = bench(&["--quick", "--methods", "msm-warp"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("msm-warp"));
+    let out = bench(&["--scenes", "no-such-scene"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scene"));
+}
