@@ -328,6 +328,7 @@ pub fn spring_pass(
 /// formula's operations in its order (IEEE square root, division, multiplication and
 /// addition are exact per lane, and nothing is fused), so every lane gives the scalar bits.
 #[cfg(target_arch = "x86_64")]
+#[allow(clippy::needless_range_loop)] // lane loops read clearer with the lane index
 mod avx2 {
     use super::{Neighbour, SpringClass, SpringClasses, LANES};
     use crate::system::Springs;
