@@ -25,6 +25,9 @@ pub enum DivergenceReason {
     Stretch { spring: usize, ratio: f64, limit: f64 },
     /// The particle's speed exceeds the guard's bound.
     Speed { speed: f64, limit: f64 },
+    /// The total energy rose more than the guard's bound above its value at the start of the
+    /// run; the particle is the one with the largest kinetic energy.
+    Energy { gain: f64, limit: f64 },
 }
 
 impl std::fmt::Display for Divergence {
@@ -41,7 +44,11 @@ impl std::fmt::Display for Divergence {
             ),
             DivergenceReason::Speed { speed, limit } => write!(
                 f,
-                "step {step}: particle {p} moves at {speed:.3e} (limit {limit})"
+                "step {step}: particle {p} moves at {speed:.3e} m/s (limit {limit})"
+            ),
+            DivergenceReason::Energy { gain, limit } => write!(
+                f,
+                "step {step}: the total energy rose by {gain:.3e} J since the start (limit {limit}); particle {p} has the largest kinetic energy"
             ),
         }
     }
@@ -55,12 +62,8 @@ pub enum Error {
     InvalidParameter { field: String, value: String, reason: String },
 
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("{path}: {error}")]
+    Io { path: PathBuf, error: std::io::Error },
 
     /// A scene or configuration file is not valid TOML or has unknown or missing keys.
     #[error("{path}: {message}")]
@@ -86,6 +89,10 @@ pub enum Error {
     #[error("fit failed: {0}")]
     Fit(String),
 
+    /// An exporter (renderer, encoder) failed for a reason that is not an input error.
+    #[error("export failed: {0}")]
+    Export(String),
+
     /// A stiffness measurement did not reach a steady state.
     #[error("did not settle within {steps} steps (last change {change:.3e}, tolerance {tolerance:.1e})")]
     NotSettled { steps: u64, change: f64, tolerance: f64 },
@@ -102,6 +109,6 @@ impl Error {
 
     /// An [`Error::Io`] for `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io { path: path.into(), error: source }
     }
 }

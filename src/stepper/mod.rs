@@ -6,12 +6,13 @@
 //!
 //! | stepper | file | method |
 //! |---|---|---|
-//! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference) |
+//! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference), parallel; [`SimpleSemiImplicitEuler`] is its plain serial twin |
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
 //! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
 
 mod explicit_euler;
+pub mod kernels;
 mod learnt_averaged;
 pub mod learnt_frame;
 mod learnt_superposed;
@@ -20,7 +21,7 @@ mod semi_implicit_euler;
 pub use explicit_euler::ExplicitEuler;
 pub use learnt_averaged::{averaged_increment, LearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed};
-pub use semi_implicit_euler::SemiImplicitEuler;
+pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
 
 use crate::error::{Error, Result};
 use crate::system::System;
