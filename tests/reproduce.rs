@@ -62,6 +62,9 @@ fn files_exist_with_the_exact_columns() {
             assert!(std::fs::metadata(&p).map(|m| m.len() > 1000).unwrap_or(false), "{} missing or empty", p.display());
         }
     }
+    for name in ["figure3_render_k100.png", "figure3_large_render.png"] {
+        assert!(output().join(name).is_file(), "{name} missing");
+    }
     let html = std::fs::read_to_string(output().join("report.html")).unwrap();
     assert!(html.contains("data:image/png;base64,"), "images must be embedded");
     assert!(!html.contains("src=\"figure") && !html.contains("<link"), "the page must be self-contained");

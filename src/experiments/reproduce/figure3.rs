@@ -5,6 +5,7 @@ use super::report::{num, table, Block};
 use super::{plot, scene_system, train, Ctx, Section};
 use crate::error::{Error, Result};
 use crate::experiments::compare::{max_distance, rmse};
+use crate::export::render::{render_panels, save_png, Panel, RenderSettings};
 use crate::stepper::{Assembly, Integrator, Stepper};
 use crate::system::System;
 use crate::Simulation;
@@ -109,6 +110,22 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             });
         }
     }
+    // Shaded renders (src/export/render.rs): reference | averaged | superposed per k.
+    let mut rendered = Vec::new();
+    for (k, sys, a, b, cc) in &panels_data {
+        if let (Ok(a), Ok(b), Ok(cc)) = (a, b, cc) {
+            let settings = RenderSettings { width: 1200, height: 420, ..RenderSettings::default() };
+            let topo = sys.topology;
+            let panels: Vec<Panel<'_>> = [("reference MSM", a), ("learnt, averaged", b), ("learnt, superposed", cc)]
+                .into_iter()
+                .map(|(title, state)| Panel { title, state: state.as_slice(), topology: &topo, scalars: None })
+                .collect();
+            let img = render_panels(&settings, &panels)?;
+            let stem = format!("figure3_render_k{k}");
+            save_png(&ctx.out.join(format!("{stem}.png")), &img)?;
+            rendered.push((*k, stem));
+        }
+    }
     let rows_n = panels_data.len() as u32;
     plot::save(&plot::Panels { charts, cols: 3 }, ctx.out, "figure3", (3 * 300, 300 * rows_n))?;
 
@@ -191,6 +208,45 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 .into(),
         ),
     ];
+    for (k, stem) in &rendered {
+        blocks.push(Block::Png {
+            stem: stem.clone(),
+            caption: format!("Figure 3, k = {k}: shaded render of the final frames, reference | averaged | superposed (shared camera)."),
+        });
+    }
+    if let (Ok(xr), Ok(xa)) = (&reference, &averaged) {
+        let d: Vec<f64> = xr.iter().zip(xa).map(|(a, b)| a.distance(*b)).collect();
+        let vmax = d.iter().copied().fold(0.0, f64::max).max(1e-12);
+        let settings = RenderSettings {
+            width: 1100,
+            height: 520,
+            color_range: Some((0.0, vmax)),
+            color_label: "distance (m)".into(),
+            ..RenderSettings::default()
+        };
+        let topo = sys.topology;
+        let zeros = vec![0.0; xr.len()];
+        let img = render_panels(
+            &settings,
+            &[
+                Panel { title: "reference MSM", state: xr, topology: &topo, scalars: Some(&zeros) },
+                Panel {
+                    title: "learnt, averaged (colour = distance to reference)",
+                    state: xa,
+                    topology: &topo,
+                    scalars: Some(&d),
+                },
+            ],
+        )?;
+        save_png(&ctx.out.join("figure3_large_render.png"), &img)?;
+        blocks.push(Block::Png {
+            stem: "figure3_large_render".into(),
+            caption: format!(
+                "Figure 3e, shaded: `{}` at k = {k}, reference (left) and averaged learnt cloth coloured by the per-particle distance to the reference (right).",
+                f3.large_scene
+            ),
+        });
+    }
     if !big_charts.is_empty() {
         let n = big_charts.len() as u32;
         plot::save(&plot::Panels { charts: big_charts, cols: 2 }, ctx.out, "figure3_large", (560 * n, 520))?;
@@ -207,6 +263,16 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     Ok(Section {
         title: "Figure 3".into(),
         blocks,
-        files: vec!["figure3.png".into(), "figure3.svg".into(), "figure3_large.png".into(), "figure3_large.svg".into()],
+        files: {
+            let mut f: Vec<String> = vec![
+                "figure3.png".into(),
+                "figure3.svg".into(),
+                "figure3_large.png".into(),
+                "figure3_large.svg".into(),
+            ];
+            f.extend(rendered.iter().map(|(_, stem)| format!("{stem}.png")));
+            f.push("figure3_large_render.png".into());
+            f
+        },
     })
 }

@@ -34,6 +34,13 @@ pub enum Block {
         /// Caption.
         caption: String,
     },
+    /// A PNG-only picture `stem.png` (a render), embedded in HTML.
+    Png {
+        /// File stem in the output folder.
+        stem: String,
+        /// Caption.
+        caption: String,
+    },
     /// A preformatted block.
     Code(String),
 }
@@ -75,6 +82,9 @@ pub fn markdown(title: &str, blocks: &[Block]) -> String {
             }
             Block::Image { stem, caption } => {
                 let _ = writeln!(s, "![{caption}]({stem}.png)\n\n*{caption}* ([SVG]({stem}.svg))\n");
+            }
+            Block::Png { stem, caption } => {
+                let _ = writeln!(s, "![{caption}]({stem}.png)\n\n*{caption}*\n");
             }
             Block::Code(c) => {
                 let _ = writeln!(s, "```\n{}\n```\n", c.trim_end());
@@ -155,7 +165,7 @@ pub fn html(title: &str, blocks: &[Block], dir: &Path) -> Result<String> {
                 }
                 s.push_str("</table>\n");
             }
-            Block::Image { stem, caption } => {
+            Block::Image { stem, caption } | Block::Png { stem, caption } => {
                 let path = dir.join(format!("{stem}.png"));
                 let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
                 let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
