@@ -459,6 +459,8 @@ fn guard_reports_each_reason() {
     assert_eq!(off.check(&s, 0), None);
     s.particles.velocity[2].y = f64::NAN;
     assert_eq!(off.check(&s, 0).unwrap().reason, DivergenceReason::NonFinite);
+    s.particles.velocity[2].y = f64::NEG_INFINITY;
+    assert_eq!(off.check(&s, 0).unwrap().reason, DivergenceReason::NonFinite);
     let bad = DivergenceGuard { max_speed: -1.0, ..DivergenceGuard::default() };
     assert!(bad.validate().unwrap_err().to_string().contains("guard.max_speed = -1"));
     assert!(DivergenceGuard::default().validate().is_ok());
