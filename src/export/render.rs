@@ -449,7 +449,9 @@ fn raster_triangle(
         let (a, b) = (v[(k + 1) % 3], v[(k + 2) % 3]);
         ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt()
     });
-    let draw_wire: [bool; 3] = std::array::from_fn(|k| k != diag_opposite && opp_len[k] >= wire_px);
+    // Grid lines only where both grid edges of the triangle are long enough to read.
+    let grid_edges_long = (0..3).filter(|&k| k != diag_opposite).all(|k| opp_len[k] >= wire_px);
+    let draw_wire: [bool; 3] = std::array::from_fn(|k| k != diag_opposite && grid_edges_long);
     let line_half = 0.6 * settings.supersample as f64;
 
     let xmin = v.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor().max(0.0) as usize;
@@ -547,7 +549,9 @@ fn downsample(t: &Target, ss: usize, pw: u32, ph: u32, (y_offset, image_h): (u32
 #[must_use]
 pub fn format_tick(v: f64, span: f64) -> String {
     let a = v.abs();
-    if v == 0.0 || (1e-2..1e4).contains(&a) {
+    if v == 0.0 {
+        "0".into()
+    } else if (1e-2..1e4).contains(&a) {
         let digits = (2.0 - span.abs().max(1e-300).log10().floor()).clamp(0.0, 6.0) as usize;
         format!("{v:.digits$}")
     } else {
@@ -633,7 +637,7 @@ mod tests {
 
     #[test]
     fn ticks() {
-        assert_eq!(format_tick(0.0, 1.0), "0.00");
+        assert_eq!(format_tick(0.0, 1e-15), "0");
         assert_eq!(format_tick(0.5, 1.0), "0.50");
         assert_eq!(format_tick(12.0, 100.0), "12");
         assert_eq!(format_tick(1.5e-5, 1e-5), "1.50e-5");
