@@ -9,16 +9,16 @@ pub struct SceneArgs {
     /// A built-in scene name (see `regcloth scenes`) or a TOML scene file.
     pub scene: String,
     /// Time step of one substep, s (default: the scene's).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub dt: Option<f64>,
     /// Substeps per frame (default: the scene's).
     #[arg(long)]
     pub substeps: Option<usize>,
     /// Override the stiffness of every spring, N/m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub stiffness: Option<f64>,
     /// Override the damping of every spring, N·s/m.
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     pub damping: Option<f64>,
 }
 
