@@ -5,9 +5,10 @@
 //! failed run leaves no file (and an existing file untouched).
 
 use crate::cli::progress::Progress;
+use crate::cli::scene_args::SceneArgs;
 use crate::cli::stepper_args::StepperArgs;
 use regcloth::trajectory::{write_csv_frame, write_csv_header};
-use regcloth::{scene, DivergenceGuard, Simulation};
+use regcloth::{DivergenceGuard, Simulation};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -17,26 +18,14 @@ use std::time::{Duration, Instant};
 /// validation, not the argument parser, rejects them with the field and the value.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A built-in scene name (see `regcloth scenes`) or a TOML scene file.
-    scene: String,
+    #[command(flatten)]
+    scene: SceneArgs,
     /// Frames to run (default: the scene's). A frame is `substeps` steps.
     #[arg(long, conflicts_with = "duration", allow_negative_numbers = true)]
     frames: Option<usize>,
     /// Simulated time to run, s (rounded up to whole frames).
     #[arg(long, allow_hyphen_values = true)]
     duration: Option<f64>,
-    /// Time step of one substep, s (default: the scene's).
-    #[arg(long, allow_hyphen_values = true)]
-    dt: Option<f64>,
-    /// Substeps per frame (default: the scene's).
-    #[arg(long, allow_negative_numbers = true)]
-    substeps: Option<usize>,
-    /// Override the stiffness of every spring, N/m.
-    #[arg(long, allow_hyphen_values = true)]
-    stiffness: Option<f64>,
-    /// Override the damping of every spring, N·s/m.
-    #[arg(long, allow_hyphen_values = true)]
-    damping: Option<f64>,
     #[command(flatten)]
     stepper: StepperArgs,
     /// Write the trajectory as CSV (`frame,particle,x,y,z`, frame 0 the initial state).
@@ -74,16 +63,7 @@ impl Args {
 
 /// Runs `regcloth simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut spec = scene::load(&args.scene)?;
-    if let Some(dt) = args.dt {
-        spec.dt = dt;
-    }
-    if let Some(n) = args.substeps {
-        spec.substeps = n;
-    }
-    spec.check_time()?;
-    let mut system = spec.build()?;
-    system.set_spring_parameters(args.stiffness, args.damping)?;
+    let (spec, system) = args.scene.load()?;
     let guard = args.guard()?;
     let frames = match (args.frames, args.duration) {
         (Some(f), _) => f,
