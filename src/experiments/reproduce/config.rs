@@ -89,6 +89,9 @@ pub struct Figure3Config {
     pub large_scene: String,
     /// Stiffness of the large mesh, N/m. Default 250.
     pub large_stiffness: f64,
+    /// Frames of the large mesh's animation (reference | averaged, as a GIF and in the
+    /// embedded 3D viewer), sampled evenly over `steps`. Default 60; 0 leaves them out.
+    pub animation_frames: usize,
 }
 
 /// The stability sweep on a hanging cloth.
@@ -152,6 +155,7 @@ impl Default for Figure3Config {
             steps: 3000,
             large_scene: "paper-cloth-25".into(),
             large_stiffness: 250.0,
+            animation_frames: 60,
         }
     }
 }

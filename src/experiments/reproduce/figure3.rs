@@ -135,6 +135,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let sys = scene_system(&f3.large_scene, k, c)?;
     let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
     let averaged = final_state(&sys, Assembly::Averaged.stepper(big_fit.clone()), dt, f3.steps)?;
+    let big_fit_for_animation = big_fit.clone();
     let superposed = final_state(&sys, Assembly::Superposed.stepper(big_fit), dt, f3.steps)?;
     ctx.tick("figure3", total, total);
     let mut big_text = String::new();
@@ -260,6 +261,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         });
     }
     blocks.push(Block::Para(big_text));
+    let animated = animation(ctx, &sys, &big_fit_for_animation, dt, &mut blocks)?;
     Ok(Section {
         title: "Figure 3".into(),
         blocks,
@@ -272,7 +274,72 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             ];
             f.extend(rendered.iter().map(|(_, stem)| format!("{stem}.png")));
             f.push("figure3_large_render.png".into());
+            f.extend(animated);
             f
         },
     })
+}
+
+/// The large mesh animated, reference | averaged: a GIF coloured by the distance between the
+/// runs and the 3D viewer, both embedded in the report. Returns the files written (none when
+/// `animation_frames` is 0 or a run diverges).
+fn animation(
+    ctx: &mut Ctx<'_, '_>,
+    sys: &System,
+    model: &crate::learning::LinearFit,
+    dt: f64,
+    blocks: &mut Vec<Block>,
+) -> Result<Vec<String>> {
+    let f3 = &ctx.cfg.figure3;
+    let frames = f3.animation_frames;
+    if frames == 0 {
+        return Ok(vec![]);
+    }
+    let substeps = (f3.steps as usize / frames).max(1);
+    let run = crate::experiments::compare::compare(
+        sys,
+        Integrator::SemiImplicitEuler.stepper(),
+        Assembly::Averaged.stepper(model.clone()),
+        dt,
+        frames,
+        substeps,
+        |_| {},
+    );
+    let (_, reference, averaged) = match run {
+        Ok(r) => r,
+        Err(Error::Diverged(_)) => return Ok(vec![]),
+        Err(e) => return Err(e),
+    };
+    let runs = [("reference MSM", &reference), ("learnt, averaged", &averaged)];
+    let render = RenderSettings { width: 900, height: 420, ..RenderSettings::default() };
+    let anim = crate::export::gif::AnimationSettings { fps: 15.0, max_frames: frames + 1 };
+    let gif = crate::export::gif::render_gif(
+        &render,
+        &anim,
+        &runs,
+        crate::export::scalars::ColorBy::Distance,
+        &mut |_, _| {},
+    )?;
+    crate::io::write_bytes_atomic(&ctx.out.join("figure3_animation.gif"), &gif)?;
+    let viewer = crate::export::viewer::ViewerSettings {
+        title: format!("{}: reference vs averaged learnt cloth", f3.large_scene),
+        fps: 15.0,
+        max_frames: frames + 1,
+    };
+    crate::export::viewer::write_html(&ctx.out.join("figure3_viewer.html"), &viewer, &runs)?;
+    let time = substeps as f64 * frames as f64 * dt;
+    blocks.push(Block::Gif {
+        file: "figure3_animation.gif".into(),
+        caption: format!(
+            "`{}` falling under gravity for {} s, reference (left) and the paper's averaged learnt cloth (right), \
+             coloured by the per-particle distance between the two runs.",
+            f3.large_scene,
+            num(time, 3)
+        ),
+    });
+    blocks.push(Block::Viewer {
+        file: "figure3_viewer.html".into(),
+        caption: "the same two runs in 3D (drag to rotate, wheel to zoom, scrubber to pick a frame).".into(),
+    });
+    Ok(vec!["figure3_animation.gif".into(), "figure3_viewer.html".into()])
 }

@@ -41,6 +41,20 @@ pub enum Block {
         /// Caption.
         caption: String,
     },
+    /// An animated GIF `file` in the output folder, embedded in HTML.
+    Gif {
+        /// File name in the output folder.
+        file: String,
+        /// Caption.
+        caption: String,
+    },
+    /// A self-contained HTML viewer `file` in the output folder, embedded in HTML as an iframe.
+    Viewer {
+        /// File name in the output folder.
+        file: String,
+        /// Caption.
+        caption: String,
+    },
     /// A preformatted block.
     Code(String),
 }
@@ -85,6 +99,12 @@ pub fn markdown(title: &str, blocks: &[Block]) -> String {
             }
             Block::Png { stem, caption } => {
                 let _ = writeln!(s, "![{caption}]({stem}.png)\n\n*{caption}*\n");
+            }
+            Block::Gif { file, caption } => {
+                let _ = writeln!(s, "![{caption}]({file})\n\n*{caption}*\n");
+            }
+            Block::Viewer { file, caption } => {
+                let _ = writeln!(s, "[Open the 3D viewer]({file}): {caption}\n");
             }
             Block::Code(c) => {
                 let _ = writeln!(s, "```\n{}\n```\n", c.trim_end());
@@ -173,6 +193,28 @@ pub fn html(title: &str, blocks: &[Block], dir: &Path) -> Result<String> {
                     s,
                     "<figure><img alt=\"{}\" src=\"data:image/png;base64,{b64}\"><figcaption>{}</figcaption></figure>",
                     escape(caption),
+                    inline_html(caption)
+                );
+            }
+            Block::Gif { file, caption } => {
+                let path = dir.join(file);
+                let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+                let b64 = base64::engine::general_purpose::STANDARD.encode(bytes);
+                let _ = writeln!(
+                    s,
+                    "<figure><img alt=\"{}\" src=\"data:image/gif;base64,{b64}\"><figcaption>{}</figcaption></figure>",
+                    escape(caption),
+                    inline_html(caption)
+                );
+            }
+            Block::Viewer { file, caption } => {
+                let path = dir.join(file);
+                let page = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+                let _ = writeln!(
+                    s,
+                    "<figure><iframe title=\"{}\" style=\"width:100%;height:560px;border:1px solid #ddd\" srcdoc=\"{}\"></iframe><figcaption>{}</figcaption></figure>",
+                    escape(caption),
+                    escape(&page).replace('"', "&quot;"),
                     inline_html(caption)
                 );
             }
