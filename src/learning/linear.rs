@@ -59,6 +59,10 @@ impl SpringModel for LinearSpring {
     fn frame(&self) -> TrainingFrame {
         self.frame
     }
+
+    fn as_linear(&self) -> Option<&LinearSpring> {
+        Some(self)
+    }
 }
 
 #[cfg(test)]

@@ -78,6 +78,12 @@ pub trait SpringModel: Send + Sync {
 
     /// The scenario the model was trained in.
     fn frame(&self) -> TrainingFrame;
+
+    /// The model as a [`LinearSpring`], if it is one: the learnt steppers then run vector
+    /// kernels with its coefficients (the same bits as [`SpringModel::predict`]).
+    fn as_linear(&self) -> Option<&LinearSpring> {
+        None
+    }
 }
 
 /// A regressor's settings (the unfitted estimator): fitting them to a data set gives a model.

@@ -140,6 +140,10 @@ impl SpringModel for LinearFit {
     fn frame(&self) -> TrainingFrame {
         self.spring.frame
     }
+
+    fn as_linear(&self) -> Option<&LinearSpring> {
+        Some(&self.spring)
+    }
 }
 
 impl From<LinearFit> for LinearSpring {

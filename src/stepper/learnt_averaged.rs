@@ -30,36 +30,241 @@
 //! particle as having the training mass; it ignores the scene's spring stiffness and damping
 //! (the model is the spring) but uses each spring's rest length.
 
+//!
+//! # Implementations
+//!
+//! [`averaged_increment`] is the simple per-particle form of stage 2, kept as the reference
+//! ([`SimpleLearntAveraged`] steps with it). [`LearntAveraged`] is the fast stepper every
+//! command uses: stage 1 runs in parallel chunks; stage 2 computes each spring's geometry
+//! once, with the predictions of both of its ends, into a per-spring buffer that each particle
+//! gathers in adjacency order ([`Strategy::PerSpring`]), or, for scenes whose buffer leaves the
+//! cache, each particle evaluates its own springs ([`Strategy::PerParticle`]); stage 3 is
+//! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
+//! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
+
+use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
-use super::Stepper;
+use super::learnt_kernels::{self as lk, AveragedTerm, LearntLayout};
+use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// The paper's averaged assembly of a learnt spring model `M`.
+/// The paper's averaged assembly of a learnt spring model `M`: the fast stepper.
+///
+/// `prepare` reads the springs' topology and rest lengths into its layout: call it again
+/// after changing them (a `step` on a system of another shape rebuilds it, allocating once).
+/// Particle masses, pins and external forces are read at every step. `step` does not
+/// allocate.
 #[derive(Debug, Clone)]
 pub struct LearntAveraged<M> {
     model: M,
-    dx: Vec<DVec3>,
-    dv: Vec<DVec3>,
+    strategy: Strategy,
+    plain: bool,
+    layout: Option<LearntLayout>,
+    terms: Vec<AveragedTerm>,
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
 }
 
 impl<M: SpringModel> LearntAveraged<M> {
     /// Wraps a fitted model.
     #[must_use]
     pub fn new(model: M) -> Self {
-        LearntAveraged { model, dx: Vec::new(), dv: Vec::new() }
+        Self::with_strategy(model, Strategy::Auto)
+    }
+
+    /// A stepper with a fixed strategy (benchmarks and tests).
+    #[must_use]
+    pub fn with_strategy(model: M, strategy: Strategy) -> Self {
+        LearntAveraged {
+            model,
+            strategy,
+            plain: false,
+            layout: None,
+            terms: Vec::new(),
+            next_position: Vec::new(),
+            next_velocity: Vec::new(),
+        }
+    }
+
+    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
+    /// Takes effect at the next `prepare`.
+    #[must_use]
+    pub fn plain_kernels(mut self) -> Self {
+        self.plain = true;
+        self
+    }
+
+    /// The strategy `prepare` settled on (`None` before the first `prepare`).
+    #[must_use]
+    pub fn chosen_strategy(&self) -> Option<Strategy> {
+        self.layout.as_ref().map(|l| l.chosen)
+    }
+
+    fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        let layout = LearntLayout::build(system, self.model.frame().rest_length, self.strategy, self.plain)?;
+        let (n, m) = match layout.chosen {
+            Strategy::PerSpring => (0, system.springs.len()),
+            _ => (system.len(), 0),
+        };
+        self.terms.clear();
+        self.terms.resize(m, [0.0; 7]);
+        self.next_position.clear();
+        self.next_position.resize(n, DVec3::ZERO);
+        self.next_velocity.clear();
+        self.next_velocity.resize(n, DVec3::ZERO);
+        self.layout = Some(layout);
+        Ok(())
+    }
+
+    fn fits(&self, system: &System) -> bool {
+        match &self.layout {
+            Some(l) if l.fits(system) => match l.chosen {
+                Strategy::PerSpring => self.terms.len() == system.springs.len(),
+                _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
+            },
+            _ => false,
+        }
+    }
+
+    fn step_per_spring(&mut self, system: &mut System) {
+        let Some(l) = &self.layout else { return };
+        let model = &self.model;
+        {
+            let (x, v) = (&system.particles.position, &system.particles.velocity);
+            let springs = &system.springs;
+            let class_of = &l.layout.classes.of_spring;
+            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK, |first, out| {
+                lk::averaged_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
+            });
+        }
+        let adj = &system.adjacency;
+        let ps = &mut system.particles;
+        let inv_mass = &ps.inv_mass;
+        let terms = &self.terms;
+        kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                if inv_mass[p] == 0.0 {
+                    continue;
+                }
+                let r = adj.range(p);
+                let n = r.len();
+                let (sx, sv) = lk::gather_averaged(&l.layout.signed_spring[r], terms);
+                let (dx, dv) = average(sx, sv, n);
+                xs[k] += dx;
+                vs[k] += dv;
+            }
+        });
+    }
+
+    fn step_per_particle(&mut self, system: &mut System) {
+        let Some(l) = &self.layout else { return };
+        let model = &self.model;
+        let adj = &system.adjacency;
+        let ps = &system.particles;
+        let (x, v) = (&ps.position, &ps.velocity);
+        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                let (xp, vp) = (x[p], v[p]);
+                if ps.inv_mass[p] == 0.0 {
+                    (xs[k], vs[k]) = (xp, vp);
+                    continue;
+                }
+                let r = adj.range(p);
+                let n = r.len();
+                let (sx, sv) =
+                    lk::averaged_gather_twice(l.layout.isa, model, xp, vp, &l.layout.neighbours[r], &l.frames, x, v);
+                let (dx, dv) = average(sx, sv, n);
+                (xs[k], vs[k]) = (xp + dx, vp + dv);
+            }
+        });
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
     }
 }
 
-/// Minimum particles per rayon task: smaller scenes run on the calling thread.
+/// The mean `(sx/n, sv/n)` of a particle's `n` spring contributions (zero when `n = 0`): the
+/// operations of [`averaged_increment`].
+#[must_use]
+#[inline(always)]
+pub fn average(sx: DVec3, sv: DVec3, n: usize) -> (DVec3, DVec3) {
+    if n == 0 {
+        return (DVec3::ZERO, DVec3::ZERO);
+    }
+    let inv_n = 1.0 / n as f64;
+    (sx * inv_n, sv * inv_n)
+}
+
+/// Stage 1, the external semi-implicit Euler step of the free particles, in parallel chunks.
+fn external_step(system: &mut System, dt: f64) {
+    let gravity = system.gravity;
+    let ps = &mut system.particles;
+    let (inv_mass, ext) = (&ps.inv_mass, &ps.external_force);
+    kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        for k in 0..xs.len() {
+            let w = inv_mass[first + k];
+            if w != 0.0 {
+                vs[k] += dt * (gravity + w * ext[first + k]);
+                xs[k] += dt * vs[k];
+            }
+        }
+    });
+}
+
+/// Minimum particles per rayon task of the simple steppers: smaller scenes run on the calling
+/// thread.
 pub(crate) const PARTICLES_PER_TASK: usize = 2048;
 
 impl<M: SpringModel> Stepper for LearntAveraged<M> {
     fn name(&self) -> &'static str {
         "learnt-averaged"
+    }
+
+    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
+        crate::learning::check_dt(self.model.frame().dt, dt)?;
+        self.prepare_layout(system)
+    }
+
+    fn step(&mut self, system: &mut System, dt: f64) {
+        if !self.fits(system) {
+            // Not prepared for this system: prepare now (allocates, once) rather than fail.
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        // 1. External step.
+        external_step(system, dt);
+        // 2.-3. Predictions averaged per particle, applied.
+        match self.chosen_strategy() {
+            Some(Strategy::PerSpring) => self.step_per_spring(system),
+            _ => self.step_per_particle(system),
+        }
+    }
+}
+
+/// The simple averaged stepper: a serial external step, [`averaged_increment`] per particle
+/// into two buffers, then applied. The reference the fast [`LearntAveraged`] is tested against.
+#[derive(Debug, Clone)]
+pub struct SimpleLearntAveraged<M> {
+    model: M,
+    dx: Vec<DVec3>,
+    dv: Vec<DVec3>,
+}
+
+impl<M: SpringModel> SimpleLearntAveraged<M> {
+    /// Wraps a fitted model.
+    #[must_use]
+    pub fn new(model: M) -> Self {
+        SimpleLearntAveraged { model, dx: Vec::new(), dv: Vec::new() }
+    }
+}
+
+impl<M: SpringModel> Stepper for SimpleLearntAveraged<M> {
+    fn name(&self) -> &'static str {
+        "learnt-averaged-simple"
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {

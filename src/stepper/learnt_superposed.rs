@@ -31,34 +31,230 @@
 //! (only differences of positions and velocities enter the spring terms), and is as stable as
 //! semi-implicit Euler for an exact model.
 
+//!
+//! # Implementations
+//!
+//! [`superposed_increment`] is the simple per-particle form of the formulas above, kept as
+//! the reference ([`SimpleLearntSuperposed`] steps with it). [`LearntSuperposed`] is the fast
+//! stepper every command uses: each spring is evaluated once into a per-spring buffer and
+//! each particle gathers `±` its terms in adjacency order ([`Strategy::PerSpring`]), or, for
+//! scenes whose buffer leaves the cache, each particle evaluates its own springs
+//! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
+//! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
+
+use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
-use super::Stepper;
+use super::learnt_kernels::{self as lk, LearntLayout, SuperposedTerm};
+use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// The superposed assembly of a learnt spring model `M`.
+/// The superposed assembly of a learnt spring model `M`: the fast stepper.
+///
+/// `prepare` reads the springs' topology and rest lengths into its layout: call it again
+/// after changing them (a `step` on a system of another shape rebuilds it, allocating once).
+/// Particle masses, pins and external forces are read at every step. `step` does not
+/// allocate.
 #[derive(Debug, Clone)]
 pub struct LearntSuperposed<M> {
     model: M,
-    dx: Vec<DVec3>,
-    dv: Vec<DVec3>,
+    strategy: Strategy,
+    plain: bool,
+    layout: Option<LearntLayout>,
+    terms: Vec<SuperposedTerm>,
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
 }
 
 impl<M: SpringModel> LearntSuperposed<M> {
     /// Wraps a fitted model.
     #[must_use]
     pub fn new(model: M) -> Self {
-        LearntSuperposed { model, dx: Vec::new(), dv: Vec::new() }
+        Self::with_strategy(model, Strategy::Auto)
+    }
+
+    /// A stepper with a fixed strategy (benchmarks and tests).
+    #[must_use]
+    pub fn with_strategy(model: M, strategy: Strategy) -> Self {
+        LearntSuperposed {
+            model,
+            strategy,
+            plain: false,
+            layout: None,
+            terms: Vec::new(),
+            next_position: Vec::new(),
+            next_velocity: Vec::new(),
+        }
+    }
+
+    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
+    /// Takes effect at the next `prepare`.
+    #[must_use]
+    pub fn plain_kernels(mut self) -> Self {
+        self.plain = true;
+        self
+    }
+
+    /// The strategy `prepare` settled on (`None` before the first `prepare`).
+    #[must_use]
+    pub fn chosen_strategy(&self) -> Option<Strategy> {
+        self.layout.as_ref().map(|l| l.chosen)
+    }
+
+    fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        let layout = LearntLayout::build(system, self.model.frame().rest_length, self.strategy, self.plain)?;
+        let (n, m) = match layout.chosen {
+            Strategy::PerSpring => (0, system.springs.len()),
+            _ => (system.len(), 0),
+        };
+        self.terms.clear();
+        self.terms.resize(m, [0.0; 6]);
+        self.next_position.clear();
+        self.next_position.resize(n, DVec3::ZERO);
+        self.next_velocity.clear();
+        self.next_velocity.resize(n, DVec3::ZERO);
+        self.layout = Some(layout);
+        Ok(())
+    }
+
+    fn fits(&self, system: &System) -> bool {
+        match &self.layout {
+            Some(l) if l.fits(system) => match l.chosen {
+                Strategy::PerSpring => self.terms.len() == system.springs.len(),
+                _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
+            },
+            _ => false,
+        }
+    }
+}
+
+/// The per-particle update of the superposed assembly from the spring sums `(sx, sv)`: the
+/// operations of [`superposed_increment`]. Returns the new `(x, v)`.
+#[must_use]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn superposed_update(
+    x: DVec3,
+    v: DVec3,
+    sx: DVec3,
+    sv: DVec3,
+    training_mass: f64,
+    inv_mass: f64,
+    external_force: DVec3,
+    gravity: DVec3,
+    dt: f64,
+) -> (DVec3, DVec3) {
+    let spring_scale = training_mass * inv_mass;
+    let a_ext = gravity + inv_mass * external_force;
+    let dv = spring_scale * sv + dt * a_ext;
+    let dx = dt * v + spring_scale * sx + dt * dt * a_ext;
+    (x + dx, v + dv)
+}
+
+impl<M: SpringModel> LearntSuperposed<M> {
+    fn step_per_spring(&mut self, system: &mut System, dt: f64) {
+        let Some(l) = &self.layout else { return };
+        let model = &self.model;
+        {
+            let (x, v) = (&system.particles.position, &system.particles.velocity);
+            let springs = &system.springs;
+            let class_of = &l.layout.classes.of_spring;
+            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK, |first, out| {
+                lk::superposed_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
+            });
+        }
+        let gravity = system.gravity;
+        let training_mass = model.frame().mass;
+        let adj = &system.adjacency;
+        let ps = &mut system.particles;
+        let (inv_mass, ext) = (&ps.inv_mass, &ps.external_force);
+        let terms = &self.terms;
+        kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                let w = inv_mass[p];
+                if w == 0.0 {
+                    continue;
+                }
+                let (sx, sv) = lk::gather_superposed(&l.layout.signed_spring[adj.range(p)], terms);
+                (xs[k], vs[k]) = superposed_update(xs[k], vs[k], sx, sv, training_mass, w, ext[p], gravity, dt);
+            }
+        });
+    }
+
+    fn step_per_particle(&mut self, system: &mut System, dt: f64) {
+        let Some(l) = &self.layout else { return };
+        let model = &self.model;
+        let gravity = system.gravity;
+        let training_mass = model.frame().mass;
+        let adj = &system.adjacency;
+        let ps = &system.particles;
+        let (x, v) = (&ps.position, &ps.velocity);
+        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+            for k in 0..xs.len() {
+                let p = first + k;
+                let (xp, vp) = (x[p], v[p]);
+                let w = ps.inv_mass[p];
+                if w == 0.0 {
+                    (xs[k], vs[k]) = (xp, vp);
+                    continue;
+                }
+                let nb = &l.layout.neighbours[adj.range(p)];
+                let (sx, sv) = lk::superposed_gather_twice(l.layout.isa, model, xp, vp, nb, &l.frames, x, v);
+                (xs[k], vs[k]) = superposed_update(xp, vp, sx, sv, training_mass, w, ps.external_force[p], gravity, dt);
+            }
+        });
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
     }
 }
 
 impl<M: SpringModel> Stepper for LearntSuperposed<M> {
     fn name(&self) -> &'static str {
         "learnt-superposed"
+    }
+
+    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
+        crate::learning::check_dt(self.model.frame().dt, dt)?;
+        self.prepare_layout(system)
+    }
+
+    fn step(&mut self, system: &mut System, dt: f64) {
+        if !self.fits(system) {
+            // Not prepared for this system: prepare now (allocates, once) rather than fail.
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        match self.chosen_strategy() {
+            Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
+            _ => self.step_per_particle(system, dt),
+        }
+    }
+}
+
+/// The simple superposed stepper: [`superposed_increment`] per particle into two buffers,
+/// then applied. The reference the fast [`LearntSuperposed`] is tested against.
+#[derive(Debug, Clone)]
+pub struct SimpleLearntSuperposed<M> {
+    model: M,
+    dx: Vec<DVec3>,
+    dv: Vec<DVec3>,
+}
+
+impl<M: SpringModel> SimpleLearntSuperposed<M> {
+    /// Wraps a fitted model.
+    #[must_use]
+    pub fn new(model: M) -> Self {
+        SimpleLearntSuperposed { model, dx: Vec::new(), dv: Vec::new() }
+    }
+}
+
+impl<M: SpringModel> Stepper for SimpleLearntSuperposed<M> {
+    fn name(&self) -> &'static str {
+        "learnt-superposed-simple"
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {

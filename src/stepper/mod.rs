@@ -15,12 +15,13 @@ mod explicit_euler;
 pub mod kernels;
 mod learnt_averaged;
 pub mod learnt_frame;
+pub mod learnt_kernels;
 mod learnt_superposed;
 mod semi_implicit_euler;
 
 pub use explicit_euler::ExplicitEuler;
-pub use learnt_averaged::{averaged_increment, LearntAveraged};
-pub use learnt_superposed::{superposed_increment, LearntSuperposed};
+pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
+pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
 
 use crate::error::{Error, Result};

@@ -1,0 +1,587 @@
+//! Fast kernels of the learnt-spring steppers ([`super::LearntSuperposed`],
+//! [`super::LearntAveraged`]).
+//!
+//! They evaluate the simple per-particle paths ([`super::superposed_increment`],
+//! [`super::averaged_increment`]) with the same operations in the same order, so the fast
+//! steppers are **bit-identical** to them and to themselves on any number of threads: every
+//! per-particle sum runs over the particle's springs in adjacency order and belongs to one
+//! particle. The techniques are those of [`super::kernels`], whose layout
+//! ([`StepLayout`]), chunking and instruction-set detection they reuse.
+//!
+//! Why one evaluation per spring is exact. Seen from `j`, a spring `(i, j)` has `d_j = −d_i`
+//! exactly, so `|d|` and `e` are unchanged and `u_j = −u_i` exactly; a dot product of a
+//! vector with `−u` is the exact negation of its dot with `u` (each product and sum rounds
+//! symmetrically), and so is its scaling. Hence:
+//!
+//! * **superposed**: `w = σ (v_i − v_j)·u` is the same from both ends (two negated factors),
+//!   so are `e` and the prediction, and `j`'s contribution `c·u_j` is `−(c·u_i)` bit for bit.
+//!   One pass computes each spring's `Δx` and `Δv` contributions to its `i`
+//!   ([`SuperposedTerm`]); each particle then sums `±` them in adjacency order.
+//! * **averaged**: `u` and `e` are shared; the own-velocity inputs are `w_i = σ v_i·u` and
+//!   `w_j = −(σ v_j·u)`. One pass computes `u` and the four scalars `σ⁻¹Δe`, `σ⁻¹Δv` of both
+//!   ends ([`AveragedTerm`]); the gather multiplies its end's scalars by `±u`.
+//!
+//! Per-spring parameters: the rest length `L`, `σ = L_t/L` and `σ⁻¹ = L/L_t` are read from a
+//! table per spring class ([`ClassFrames`]), computed with the operations of
+//! [`super::learnt_frame::to_training_frame`].
+//!
+//! For large scenes the per-spring buffers leave the cache, and the per-particle form (each
+//! particle evaluates its own springs, as the simple path) is used instead, as the reference
+//! stepper does. The AVX2 forms need the model's coefficients and run only for a
+//! [`LinearSpring`] ([`SpringModel::as_linear`]); other models take the scalar forms.
+
+use super::kernels::{Isa, Neighbour, SIGN_BIT};
+use crate::learning::{LinearSpring, SpringModel};
+use crate::system::Springs;
+use glam::DVec3;
+
+/// Rest length and training-frame scales of one spring class.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ClassFrame {
+    /// Rest length `L_s`, m.
+    pub rest_length: f64,
+    /// `σ = L_t / L_s`.
+    pub scale: f64,
+    /// `σ⁻¹ = L_s / L_t`.
+    pub unscale: f64,
+}
+
+/// The [`ClassFrame`] of every spring class, in class order.
+pub type ClassFrames = Vec<ClassFrame>;
+
+/// The frames of the classes `classes` for a training rest length `training_rest_length`.
+#[must_use]
+pub fn class_frames(classes: &[super::kernels::SpringClass], training_rest_length: f64) -> ClassFrames {
+    classes
+        .iter()
+        .map(|c| ClassFrame {
+            rest_length: c.rest_length,
+            scale: training_rest_length / c.rest_length,
+            unscale: c.rest_length / training_rest_length,
+        })
+        .collect()
+}
+
+/// The scalars a model needs besides its prediction: the training `Δt` for the superposed
+/// drift split (`0` unused for the averaged form).
+#[derive(Debug, Clone, Copy)]
+pub struct Linear {
+    /// `[Δe, Δv]` rows of `[intercept, e, v]`.
+    pub a: [f64; 3],
+    /// Δv row.
+    pub g: [f64; 3],
+}
+
+impl From<&LinearSpring> for Linear {
+    fn from(m: &LinearSpring) -> Self {
+        Linear { a: m.coefficients[0], g: m.coefficients[1] }
+    }
+}
+
+/// `u`, `e` of `d = x_i − x_j` in the training frame of `c`: the operations of
+/// [`super::learnt_frame::to_training_frame`].
+#[inline(always)]
+fn frame(d: DVec3, c: ClassFrame) -> (DVec3, f64) {
+    let len = d.length();
+    (d / len, c.scale * (len - c.rest_length))
+}
+
+/// The superposed `(Δx, Δv)` contributions of one spring to the particle at the `d` end, with
+/// relative velocity `dv`: `σ⁻¹(predict(e, w)[0] − Δt w) u` and `σ⁻¹ predict(e, w)[1] u`.
+#[must_use]
+#[inline(always)]
+pub fn superposed_term<M: SpringModel>(model: &M, train_dt: f64, d: DVec3, dv: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
+    let (u, e) = frame(d, c);
+    let w = c.scale * dv.dot(u);
+    let [de, dvel] = model.predict(e, w);
+    ((c.unscale * (de - train_dt * w)) * u, (c.unscale * dvel) * u)
+}
+
+/// The averaged `(Δx, Δv)` contributions of one spring to the particle at the `d` end, of
+/// velocity `v`: `σ⁻¹ predict(e, σ v·u) u`.
+#[must_use]
+#[inline(always)]
+pub fn averaged_term<M: SpringModel>(model: &M, d: DVec3, v: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
+    let (u, e) = frame(d, c);
+    let [de, dvel] = model.predict(e, c.scale * v.dot(u));
+    ((c.unscale * de) * u, (c.unscale * dvel) * u)
+}
+
+/// Per-spring contributions of the superposed assembly to each spring's `i`:
+/// `[Δx_x, Δx_y, Δx_z, Δv_x, Δv_y, Δv_z]`.
+pub type SuperposedTerm = [f64; 6];
+
+/// One chunk of the superposed per-spring pass: springs `first..first + out.len()`.
+#[allow(clippy::too_many_arguments)]
+pub fn superposed_pass<M: SpringModel>(
+    isa: Isa,
+    model: &M,
+    first: usize,
+    out: &mut [SuperposedTerm],
+    springs: &Springs,
+    class_of: &[u32],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) {
+    let train_dt = model.frame().dt;
+    #[cfg(target_arch = "x86_64")]
+    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
+        unsafe { avx2::superposed_pass(lin, train_dt, first, out, springs, class_of, frames, x, v) };
+        return;
+    }
+    let _ = isa;
+    superposed_pass_plain(model, train_dt, first, out, springs, class_of, frames, x, v);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn superposed_pass_plain<M: SpringModel>(
+    model: &M,
+    train_dt: f64,
+    first: usize,
+    out: &mut [SuperposedTerm],
+    springs: &Springs,
+    class_of: &[u32],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) {
+    for k in 0..out.len() {
+        let s = first + k;
+        let (i, j) = (springs.i[s] as usize, springs.j[s] as usize);
+        let c = frames[class_of[s] as usize];
+        let (a, b) = superposed_term(model, train_dt, x[i] - x[j], v[i] - v[j], c);
+        out[k] = [a.x, a.y, a.z, b.x, b.y, b.z];
+    }
+}
+
+/// Sums `(Σ ±Δx, Σ ±Δv)` of the per-spring terms over a particle's signed springs, in
+/// adjacency order.
+#[must_use]
+#[inline(always)]
+pub fn gather_superposed(signed_spring: &[u32], terms: &[SuperposedTerm]) -> (DVec3, DVec3) {
+    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+    for &e in signed_spring {
+        let sign = if e & SIGN_BIT != 0 { -1.0 } else { 1.0 };
+        let t = terms[(e & !SIGN_BIT) as usize];
+        sx += sign * DVec3::new(t[0], t[1], t[2]);
+        sv += sign * DVec3::new(t[3], t[4], t[5]);
+    }
+    (sx, sv)
+}
+
+/// The superposed sums `(Σ Δx terms, Σ Δv terms)` of a particle at `(xp, vp)` over its
+/// neighbours, each spring evaluated from its side (the per-particle form).
+#[must_use]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn superposed_gather_twice<M: SpringModel>(
+    isa: Isa,
+    model: &M,
+    xp: DVec3,
+    vp: DVec3,
+    neighbours: &[Neighbour],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) -> (DVec3, DVec3) {
+    let train_dt = model.frame().dt;
+    #[cfg(target_arch = "x86_64")]
+    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
+        return unsafe { avx2::gather_twice::<true>(lin, train_dt, xp, vp, neighbours, frames, x, v) };
+    }
+    let _ = isa;
+    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+    for nb in neighbours {
+        let q = nb.other as usize;
+        let (a, b) = superposed_term(model, train_dt, xp - x[q], vp - v[q], frames[nb.class as usize]);
+        sx += a;
+        sv += b;
+    }
+    (sx, sv)
+}
+
+/// The averaged sums (before the division by the valence) of a particle at `(xp, vp)` over its
+/// neighbours, each spring evaluated from its side (the per-particle form).
+#[must_use]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn averaged_gather_twice<M: SpringModel>(
+    isa: Isa,
+    model: &M,
+    xp: DVec3,
+    vp: DVec3,
+    neighbours: &[Neighbour],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) -> (DVec3, DVec3) {
+    #[cfg(target_arch = "x86_64")]
+    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
+        return unsafe { avx2::gather_twice::<false>(lin, 0.0, xp, vp, neighbours, frames, x, v) };
+    }
+    let _ = (isa, v);
+    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+    for nb in neighbours {
+        let q = nb.other as usize;
+        let (a, b) = averaged_term(model, xp - x[q], vp, frames[nb.class as usize]);
+        sx += a;
+        sv += b;
+    }
+    (sx, sv)
+}
+
+/// Per-spring quantities of the averaged assembly: `u` seen from `i`, then the scaled
+/// predictions of both ends, `[u_x, u_y, u_z, σ⁻¹Δe_i, σ⁻¹Δv_i, σ⁻¹Δe_j, σ⁻¹Δv_j]`.
+pub type AveragedTerm = [f64; 7];
+
+/// One chunk of the averaged per-spring pass: springs `first..first + c.len()`.
+#[allow(clippy::too_many_arguments)]
+pub fn averaged_pass<M: SpringModel>(
+    isa: Isa,
+    model: &M,
+    first: usize,
+    out: &mut [AveragedTerm],
+    springs: &Springs,
+    class_of: &[u32],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
+        unsafe { avx2::averaged_pass(lin, first, out, springs, class_of, frames, x, v) };
+        return;
+    }
+    let _ = isa;
+    averaged_pass_plain(model, first, out, springs, class_of, frames, x, v);
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn averaged_pass_plain<M: SpringModel>(
+    model: &M,
+    first: usize,
+    out: &mut [AveragedTerm],
+    springs: &Springs,
+    class_of: &[u32],
+    frames: &[ClassFrame],
+    x: &[DVec3],
+    v: &[DVec3],
+) {
+    for k in 0..out.len() {
+        let s = first + k;
+        let (i, j) = (springs.i[s] as usize, springs.j[s] as usize);
+        let f = frames[class_of[s] as usize];
+        let (uu, e) = frame(x[i] - x[j], f);
+        let [dei, dvi] = model.predict(e, f.scale * v[i].dot(uu));
+        let [dej, dvj] = model.predict(e, -(f.scale * v[j].dot(uu)));
+        out[k] = [uu.x, uu.y, uu.z, f.unscale * dei, f.unscale * dvi, f.unscale * dej, f.unscale * dvj];
+    }
+}
+
+/// The averaged sums (before the division by the valence) of a particle over its signed
+/// springs, in adjacency order: `Σ c_end (±u)`.
+#[must_use]
+#[inline(always)]
+pub fn gather_averaged(signed_spring: &[u32], terms: &[AveragedTerm]) -> (DVec3, DVec3) {
+    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+    for &e in signed_spring {
+        let s = (e & !SIGN_BIT) as usize;
+        let c = terms[s];
+        let u = DVec3::new(c[0], c[1], c[2]);
+        if e & SIGN_BIT == 0 {
+            sx += c[3] * u;
+            sv += c[4] * u;
+        } else {
+            sx += -(c[5] * u);
+            sv += -(c[6] * u);
+        }
+    }
+    (sx, sv)
+}
+
+/// The AVX2 forms for a [`LinearSpring`]: the scalar operations in their order, four springs
+/// per instruction (IEEE square root, division, multiplication and addition are exact per
+/// lane, nothing is fused), so every lane gives the scalar bits.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::needless_range_loop)] // lane loops read clearer with the lane index
+mod avx2 {
+    use super::{ClassFrame, Linear};
+    use crate::learning::LinearSpring;
+    use crate::stepper::kernels::{Neighbour, LANES};
+    use crate::system::Springs;
+    use glam::DVec3;
+    use std::arch::x86_64::*;
+
+    type V = __m256d;
+
+    #[inline(always)]
+    unsafe fn lanes(a: [f64; LANES]) -> V {
+        _mm256_setr_pd(a[0], a[1], a[2], a[3])
+    }
+
+    #[inline(always)]
+    unsafe fn splat(a: f64) -> V {
+        _mm256_set1_pd(a)
+    }
+
+    #[inline(always)]
+    unsafe fn neg(a: V) -> V {
+        _mm256_xor_pd(a, _mm256_set1_pd(-0.0))
+    }
+
+    /// `(u, e)` of `d`: `len = sqrt((dx² + dy²) + dz²)`, `u = d/len`, `e = σ(len − L)`.
+    #[inline(always)]
+    unsafe fn frame4(d: [V; 3], rest: V, scale: V) -> ([V; 3], V) {
+        let len = _mm256_sqrt_pd(_mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+            _mm256_mul_pd(d[2], d[2]),
+        ));
+        let u = [_mm256_div_pd(d[0], len), _mm256_div_pd(d[1], len), _mm256_div_pd(d[2], len)];
+        (u, _mm256_mul_pd(scale, _mm256_sub_pd(len, rest)))
+    }
+
+    /// `σ (a·u)`, dot as `(a_x u_x + a_y u_y) + a_z u_z`.
+    #[inline(always)]
+    unsafe fn sdot(a: [V; 3], u: [V; 3], scale: V) -> V {
+        let dot = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(a[0], u[0]), _mm256_mul_pd(a[1], u[1])),
+            _mm256_mul_pd(a[2], u[2]),
+        );
+        _mm256_mul_pd(scale, dot)
+    }
+
+    /// `(r₀ + r_e e) + r_v w`.
+    #[inline(always)]
+    unsafe fn row(r: [f64; 3], e: V, w: V) -> V {
+        _mm256_add_pd(_mm256_add_pd(splat(r[0]), _mm256_mul_pd(splat(r[1]), e)), _mm256_mul_pd(splat(r[2]), w))
+    }
+
+    /// The scaled predictions: superposed `σ⁻¹(Δe − Δt w)` (when `DRIFT`) or `σ⁻¹Δe`, and `σ⁻¹Δv`.
+    #[inline(always)]
+    unsafe fn scaled<const DRIFT: bool>(m: &Linear, train_dt: f64, e: V, w: V, unscale: V) -> (V, V) {
+        let mut de = row(m.a, e, w);
+        if DRIFT {
+            de = _mm256_sub_pd(de, _mm256_mul_pd(splat(train_dt), w));
+        }
+        (_mm256_mul_pd(unscale, de), _mm256_mul_pd(unscale, row(m.g, e, w)))
+    }
+
+    #[inline(always)]
+    unsafe fn scale_u(c: V, u: [V; 3]) -> [V; 3] {
+        [_mm256_mul_pd(c, u[0]), _mm256_mul_pd(c, u[1]), _mm256_mul_pd(c, u[2])]
+    }
+
+    #[inline(always)]
+    unsafe fn class_lanes(frames: &[ClassFrame], class_of: [u32; LANES]) -> (V, V, V) {
+        let mut p = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let f = frames[class_of[l] as usize];
+            (p[0][l], p[1][l], p[2][l]) = (f.rest_length, f.scale, f.unscale);
+        }
+        (lanes(p[0]), lanes(p[1]), lanes(p[2]))
+    }
+
+    /// Differences `a[i] − b[j]` of four spring ends, per axis.
+    #[inline(always)]
+    unsafe fn diff4(a: &[DVec3], b: &[DVec3], i: &[u32], j: &[u32]) -> [V; 3] {
+        let mut d = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let (p, q) = (a[i[l] as usize], b[j[l] as usize]);
+            (d[0][l], d[1][l], d[2][l]) = (p.x - q.x, p.y - q.y, p.z - q.z);
+        }
+        [lanes(d[0]), lanes(d[1]), lanes(d[2])]
+    }
+
+    #[inline(always)]
+    unsafe fn axes4(a: &[DVec3], i: &[u32]) -> [V; 3] {
+        let mut d = [[0.0; LANES]; 3];
+        for l in 0..LANES {
+            let p = a[i[l] as usize];
+            (d[0][l], d[1][l], d[2][l]) = (p.x, p.y, p.z);
+        }
+        [lanes(d[0]), lanes(d[1]), lanes(d[2])]
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn superposed_pass(
+        lin: &LinearSpring,
+        train_dt: f64,
+        first: usize,
+        out: &mut [super::SuperposedTerm],
+        springs: &Springs,
+        class_of: &[u32],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) {
+        let m = &Linear::from(lin);
+        let n = out.len();
+        let (ii, jj) = (&springs.i[first..first + n], &springs.j[first..first + n]);
+        let cc = &class_of[first..first + n];
+        let full = n - n % LANES;
+        for k in (0..full).step_by(LANES) {
+            let (i, j) = (&ii[k..k + LANES], &jj[k..k + LANES]);
+            let (rest, scale, unscale) = class_lanes(frames, [cc[k], cc[k + 1], cc[k + 2], cc[k + 3]]);
+            let (u, e) = frame4(diff4(x, x, i, j), rest, scale);
+            let w = sdot(diff4(v, v, i, j), u, scale);
+            let (cx, cv) = scaled::<true>(m, train_dt, e, w, unscale);
+            let (a, b) = (scale_u(cx, u), scale_u(cv, u));
+            let mut o = [[0.0; LANES]; 6];
+            for (r, val) in [a[0], a[1], a[2], b[0], b[1], b[2]].into_iter().enumerate() {
+                _mm256_storeu_pd(o[r].as_mut_ptr(), val);
+            }
+            for l in 0..LANES {
+                out[k + l] = [o[0][l], o[1][l], o[2][l], o[3][l], o[4][l], o[5][l]];
+            }
+        }
+        super::superposed_pass_plain(lin, train_dt, first + full, &mut out[full..n], springs, class_of, frames, x, v);
+    }
+
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn averaged_pass(
+        lin: &LinearSpring,
+        first: usize,
+        out: &mut [super::AveragedTerm],
+        springs: &Springs,
+        class_of: &[u32],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) {
+        let m = &Linear::from(lin);
+        let n = out.len();
+        let (ii, jj) = (&springs.i[first..first + n], &springs.j[first..first + n]);
+        let cc = &class_of[first..first + n];
+        let full = n - n % LANES;
+        for k in (0..full).step_by(LANES) {
+            let (i, j) = (&ii[k..k + LANES], &jj[k..k + LANES]);
+            let (rest, scale, unscale) = class_lanes(frames, [cc[k], cc[k + 1], cc[k + 2], cc[k + 3]]);
+            let (u, e) = frame4(diff4(x, x, i, j), rest, scale);
+            let wi = sdot(axes4(v, i), u, scale);
+            let wj = neg(sdot(axes4(v, j), u, scale));
+            let (xi, vi) = scaled::<false>(m, 0.0, e, wi, unscale);
+            let (xj, vj) = scaled::<false>(m, 0.0, e, wj, unscale);
+            let mut o = [[0.0; LANES]; 7];
+            for (r, val) in [u[0], u[1], u[2], xi, vi, xj, vj].into_iter().enumerate() {
+                _mm256_storeu_pd(o[r].as_mut_ptr(), val);
+            }
+            for l in 0..LANES {
+                out[k + l] = [o[0][l], o[1][l], o[2][l], o[3][l], o[4][l], o[5][l], o[6][l]];
+            }
+        }
+        super::averaged_pass_plain(lin, first + full, &mut out[full..n], springs, class_of, frames, x, v);
+    }
+
+    /// The per-particle sums of either assembly (`SUPERPOSED`: relative velocity and the
+    /// drift split; otherwise the particle's own velocity).
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn gather_twice<const SUPERPOSED: bool>(
+        lin: &LinearSpring,
+        train_dt: f64,
+        xp: DVec3,
+        vp: DVec3,
+        neighbours: &[Neighbour],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) -> (DVec3, DVec3) {
+        let m = &Linear::from(lin);
+        let xs = [splat(xp.x), splat(xp.y), splat(xp.z)];
+        let vs = [splat(vp.x), splat(vp.y), splat(vp.z)];
+        let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+        let mut groups = neighbours.chunks_exact(LANES);
+        for g in &mut groups {
+            let q = [g[0].other, g[1].other, g[2].other, g[3].other];
+            let (rest, scale, unscale) = class_lanes(frames, [g[0].class, g[1].class, g[2].class, g[3].class]);
+            let xq = axes4(x, &q);
+            let d = [_mm256_sub_pd(xs[0], xq[0]), _mm256_sub_pd(xs[1], xq[1]), _mm256_sub_pd(xs[2], xq[2])];
+            let (u, e) = frame4(d, rest, scale);
+            let w = if SUPERPOSED {
+                let vq = axes4(v, &q);
+                sdot([_mm256_sub_pd(vs[0], vq[0]), _mm256_sub_pd(vs[1], vq[1]), _mm256_sub_pd(vs[2], vq[2])], u, scale)
+            } else {
+                sdot(vs, u, scale)
+            };
+            let (cx, cv) = scaled::<SUPERPOSED>(m, train_dt, e, w, unscale);
+            let (a, b) = (scale_u(cx, u), scale_u(cv, u));
+            let mut o = [[0.0; LANES]; 6];
+            for (k, r) in [a[0], a[1], a[2], b[0], b[1], b[2]].into_iter().enumerate() {
+                _mm256_storeu_pd(o[k].as_mut_ptr(), r);
+            }
+            // The sums stay sequential, in adjacency order, as in the simple path.
+            for l in 0..LANES {
+                sx += DVec3::new(o[0][l], o[1][l], o[2][l]);
+                sv += DVec3::new(o[3][l], o[4][l], o[5][l]);
+            }
+        }
+        for nb in groups.remainder() {
+            let qi = nb.other as usize;
+            let f = frames[nb.class as usize];
+            let (a, b) = if SUPERPOSED {
+                super::superposed_term(lin, train_dt, xp - x[qi], vp - v[qi], f)
+            } else {
+                super::averaged_term(lin, xp - x[qi], vp, f)
+            };
+            sx += a;
+            sv += b;
+        }
+        (sx, sv)
+    }
+}
+
+/// What the fast learnt steppers read besides the particle state, built by `prepare`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct LearntLayout {
+    /// The reference stepper's layout: spring classes, neighbours, signed springs, ISA.
+    pub layout: super::kernels::StepLayout,
+    /// Training-frame scales per spring class.
+    pub frames: ClassFrames,
+    /// The strategy settled on (never `Auto`).
+    pub chosen: super::Strategy,
+}
+
+impl LearntLayout {
+    /// Builds the layout of `system` for a model trained at rest length
+    /// `training_rest_length`; `strategy` `Auto` picks per spring while a per-spring buffer of
+    /// the reference's size ([`super::AUTO_PER_SPRING_MAX_BYTES`]) holds the scene's springs.
+    pub fn build(
+        system: &crate::system::System,
+        training_rest_length: f64,
+        strategy: super::Strategy,
+        plain: bool,
+    ) -> crate::error::Result<Self> {
+        use super::Strategy;
+        let mut layout = super::kernels::StepLayout::build(system)?;
+        if plain {
+            layout.isa = Isa::Plain;
+        }
+        let frames = class_frames(&layout.classes.classes, training_rest_length);
+        let chosen = match strategy {
+            Strategy::Auto
+                if system.springs.len() * std::mem::size_of::<DVec3>() <= super::AUTO_PER_SPRING_MAX_BYTES =>
+            {
+                Strategy::PerSpring
+            }
+            Strategy::Auto => Strategy::PerParticle,
+            s => s,
+        };
+        Ok(LearntLayout { layout, frames, chosen })
+    }
+
+    /// True if built for a system of this shape.
+    #[must_use]
+    pub fn fits(&self, system: &crate::system::System) -> bool {
+        self.layout.neighbours.len() == system.adjacency.spring.len()
+            && self.layout.classes.of_spring.len() == system.springs.len()
+    }
+}
