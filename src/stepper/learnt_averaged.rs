@@ -44,7 +44,7 @@
 
 use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, AveragedTerm, LearntLayout};
+use super::learnt_kernels::{self as lk, AveragedBlock, LearntLayout};
 use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
@@ -64,7 +64,7 @@ pub struct LearntAveraged<M> {
     strategy: Strategy,
     plain: bool,
     layout: Option<LearntLayout>,
-    terms: Vec<AveragedTerm>,
+    terms: Vec<AveragedBlock>,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
 }
@@ -111,7 +111,7 @@ impl<M: SpringModel> LearntAveraged<M> {
             _ => (system.len(), 0),
         };
         self.terms.clear();
-        self.terms.resize(m, [0.0; 7]);
+        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 7]);
         self.next_position.clear();
         self.next_position.resize(n, DVec3::ZERO);
         self.next_velocity.clear();
@@ -123,7 +123,7 @@ impl<M: SpringModel> LearntAveraged<M> {
     fn fits(&self, system: &System) -> bool {
         match &self.layout {
             Some(l) if l.fits(system) => match l.chosen {
-                Strategy::PerSpring => self.terms.len() == system.springs.len(),
+                Strategy::PerSpring => self.terms.len() == lk::blocks(system.springs.len()),
                 _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
             },
             _ => false,
@@ -137,7 +137,8 @@ impl<M: SpringModel> LearntAveraged<M> {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
             let class_of = &l.layout.classes.of_spring;
-            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK, |first, out| {
+            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK / kernels::LANES, |first, out| {
+                let first = first * kernels::LANES;
                 lk::averaged_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
             });
         }

@@ -5,6 +5,11 @@
 //! rest length `L_t`, so lengths are scaled by `σ = L_t / L_s` into the frame and by `1/σ` back
 //! out. For a linear model the scale cancels in every term but the intercept, so a learnt spring
 //! keeps its stiffness per unit elongation whatever the rest length of the spring it drives.
+//!
+//! The direction is computed as `u = d · (1/|d|)`: one division instead of three (the
+//! divider bounds the learnt steppers' kernels). It rounds differently from the reference
+//! force's `d/|d|` (by an ulp), which is why the learnt superposed step with an exact model
+//! equals semi-implicit Euler to round-off rather than bit for bit.
 
 use glam::DVec3;
 
@@ -28,7 +33,9 @@ pub fn to_training_frame(xi: DVec3, xj: DVec3, rest_length: f64, training_rest_l
     let d = xi - xj;
     let len = d.length();
     let scale = training_rest_length / rest_length;
-    FrameSample { u: d / len, e: scale * (len - rest_length), unscale: rest_length / training_rest_length, scale }
+    // One division: `u = d · (1/|d|)` (not `d/|d|` per axis, as the reference force does).
+    let inv_len = 1.0 / len;
+    FrameSample { u: d * inv_len, e: scale * (len - rest_length), unscale: rest_length / training_rest_length, scale }
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! steppers are **bit-identical** to them and to themselves on any number of threads: every
 //! per-particle sum runs over the particle's springs in adjacency order and belongs to one
 //! particle. The techniques are those of [`super::kernels`], whose layout
-//! ([`StepLayout`]), chunking and instruction-set detection they reuse.
+//! ([`super::kernels::StepLayout`]), chunking and instruction-set detection they reuse.
 //!
 //! Why one evaluation per spring is exact. Seen from `j`, a spring `(i, j)` has `d_j = −d_i`
 //! exactly, so `|d|` and `e` are unchanged and `u_j = −u_i` exactly; a dot product of a
@@ -16,10 +16,10 @@
 //! * **superposed**: `w = σ (v_i − v_j)·u` is the same from both ends (two negated factors),
 //!   so are `e` and the prediction, and `j`'s contribution `c·u_j` is `−(c·u_i)` bit for bit.
 //!   One pass computes each spring's `Δx` and `Δv` contributions to its `i`
-//!   ([`SuperposedTerm`]); each particle then sums `±` them in adjacency order.
+//!   ([`SuperposedBlock`]); each particle then sums `±` them in adjacency order.
 //! * **averaged**: `u` and `e` are shared; the own-velocity inputs are `w_i = σ v_i·u` and
 //!   `w_j = −(σ v_j·u)`. One pass computes `u` and the four scalars `σ⁻¹Δe`, `σ⁻¹Δv` of both
-//!   ends ([`AveragedTerm`]); the gather multiplies its end's scalars by `±u`.
+//!   ends ([`AveragedBlock`]); the gather multiplies its end's scalars by `±u`.
 //!
 //! Per-spring parameters: the rest length `L`, `σ = L_t/L` and `σ⁻¹ = L/L_t` are read from a
 //! table per spring class ([`ClassFrames`]), computed with the operations of
@@ -30,7 +30,7 @@
 //! stepper does. The AVX2 forms need the model's coefficients and run only for a
 //! [`LinearSpring`] ([`SpringModel::as_linear`]); other models take the scalar forms.
 
-use super::kernels::{Isa, Neighbour, SIGN_BIT};
+use super::kernels::{Isa, Neighbour, LANES, SIGN_BIT};
 use crate::learning::{LinearSpring, SpringModel};
 use crate::system::Springs;
 use glam::DVec3;
@@ -62,8 +62,7 @@ pub fn class_frames(classes: &[super::kernels::SpringClass], training_rest_lengt
         .collect()
 }
 
-/// The scalars a model needs besides its prediction: the training `Δt` for the superposed
-/// drift split (`0` unused for the averaged form).
+/// The coefficients of a [`LinearSpring`] as the vector kernels read them.
 #[derive(Debug, Clone, Copy)]
 pub struct Linear {
     /// `[Δe, Δv]` rows of `[intercept, e, v]`.
@@ -83,7 +82,8 @@ impl From<&LinearSpring> for Linear {
 #[inline(always)]
 fn frame(d: DVec3, c: ClassFrame) -> (DVec3, f64) {
     let len = d.length();
-    (d / len, c.scale * (len - c.rest_length))
+    let inv_len = 1.0 / len;
+    (d * inv_len, c.scale * (len - c.rest_length))
 }
 
 /// The superposed `(Δx, Δv)` contributions of one spring to the particle at the `d` end, with
@@ -107,17 +107,25 @@ pub fn averaged_term<M: SpringModel>(model: &M, d: DVec3, v: DVec3, c: ClassFram
     ((c.unscale * de) * u, (c.unscale * dvel) * u)
 }
 
-/// Per-spring contributions of the superposed assembly to each spring's `i`:
-/// `[Δx_x, Δx_y, Δx_z, Δv_x, Δv_y, Δv_z]`.
-pub type SuperposedTerm = [f64; 6];
+/// Per-spring contributions of the superposed assembly to each spring's `i`, for a block of
+/// [`LANES`] springs: `[Δx_x, Δx_y, Δx_z, Δv_x, Δv_y, Δv_z][lane]` (so that the vector kernel
+/// stores whole registers).
+pub type SuperposedBlock = [[f64; LANES]; 6];
 
-/// One chunk of the superposed per-spring pass: springs `first..first + out.len()`.
+/// Number of blocks of [`LANES`] springs that hold `n` springs.
+#[must_use]
+pub fn blocks(n: usize) -> usize {
+    n.div_ceil(LANES)
+}
+
+/// One chunk of the superposed per-spring pass: springs from `first` (a multiple of
+/// [`LANES`]) into the blocks `out`, up to the last spring.
 #[allow(clippy::too_many_arguments)]
 pub fn superposed_pass<M: SpringModel>(
     isa: Isa,
     model: &M,
     first: usize,
-    out: &mut [SuperposedTerm],
+    out: &mut [SuperposedBlock],
     springs: &Springs,
     class_of: &[u32],
     frames: &[ClassFrame],
@@ -125,14 +133,15 @@ pub fn superposed_pass<M: SpringModel>(
     v: &[DVec3],
 ) {
     let train_dt = model.frame().dt;
+    let n = (out.len() * LANES).min(springs.len() - first);
     #[cfg(target_arch = "x86_64")]
     if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
         // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        unsafe { avx2::superposed_pass(lin, train_dt, first, out, springs, class_of, frames, x, v) };
+        unsafe { avx2::superposed_pass(lin, train_dt, first, n, out, springs, class_of, frames, x, v) };
         return;
     }
     let _ = isa;
-    superposed_pass_plain(model, train_dt, first, out, springs, class_of, frames, x, v);
+    superposed_pass_plain(model, train_dt, first, 0, n, out, springs, class_of, frames, x, v);
 }
 
 #[inline(always)]
@@ -141,19 +150,24 @@ fn superposed_pass_plain<M: SpringModel>(
     model: &M,
     train_dt: f64,
     first: usize,
-    out: &mut [SuperposedTerm],
+    from: usize,
+    n: usize,
+    out: &mut [SuperposedBlock],
     springs: &Springs,
     class_of: &[u32],
     frames: &[ClassFrame],
     x: &[DVec3],
     v: &[DVec3],
 ) {
-    for k in 0..out.len() {
+    for k in from..n {
         let s = first + k;
         let (i, j) = (springs.i[s] as usize, springs.j[s] as usize);
         let c = frames[class_of[s] as usize];
         let (a, b) = superposed_term(model, train_dt, x[i] - x[j], v[i] - v[j], c);
-        out[k] = [a.x, a.y, a.z, b.x, b.y, b.z];
+        let (blk, l) = (&mut out[k / LANES], k % LANES);
+        for (r, val) in [a.x, a.y, a.z, b.x, b.y, b.z].into_iter().enumerate() {
+            blk[r][l] = val;
+        }
     }
 }
 
@@ -161,13 +175,14 @@ fn superposed_pass_plain<M: SpringModel>(
 /// adjacency order.
 #[must_use]
 #[inline(always)]
-pub fn gather_superposed(signed_spring: &[u32], terms: &[SuperposedTerm]) -> (DVec3, DVec3) {
+pub fn gather_superposed(signed_spring: &[u32], terms: &[SuperposedBlock]) -> (DVec3, DVec3) {
     let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
     for &e in signed_spring {
         let sign = if e & SIGN_BIT != 0 { -1.0 } else { 1.0 };
-        let t = terms[(e & !SIGN_BIT) as usize];
-        sx += sign * DVec3::new(t[0], t[1], t[2]);
-        sv += sign * DVec3::new(t[3], t[4], t[5]);
+        let s = (e & !SIGN_BIT) as usize;
+        let (t, l) = (&terms[s / LANES], s % LANES);
+        sx += sign * DVec3::new(t[0][l], t[1][l], t[2][l]);
+        sv += sign * DVec3::new(t[3][l], t[4][l], t[5][l]);
     }
     (sx, sv)
 }
@@ -235,31 +250,34 @@ pub fn averaged_gather_twice<M: SpringModel>(
     (sx, sv)
 }
 
-/// Per-spring quantities of the averaged assembly: `u` seen from `i`, then the scaled
-/// predictions of both ends, `[u_x, u_y, u_z, σ⁻¹Δe_i, σ⁻¹Δv_i, σ⁻¹Δe_j, σ⁻¹Δv_j]`.
-pub type AveragedTerm = [f64; 7];
+/// Per-spring quantities of the averaged assembly for a block of [`LANES`] springs: `u` seen
+/// from `i`, then the scaled predictions of both ends,
+/// `[u_x, u_y, u_z, σ⁻¹Δe_i, σ⁻¹Δv_i, σ⁻¹Δe_j, σ⁻¹Δv_j][lane]`.
+pub type AveragedBlock = [[f64; LANES]; 7];
 
-/// One chunk of the averaged per-spring pass: springs `first..first + c.len()`.
+/// One chunk of the averaged per-spring pass: springs from `first` (a multiple of
+/// [`LANES`]) into the blocks `out`, up to the last spring.
 #[allow(clippy::too_many_arguments)]
 pub fn averaged_pass<M: SpringModel>(
     isa: Isa,
     model: &M,
     first: usize,
-    out: &mut [AveragedTerm],
+    out: &mut [AveragedBlock],
     springs: &Springs,
     class_of: &[u32],
     frames: &[ClassFrame],
     x: &[DVec3],
     v: &[DVec3],
 ) {
+    let n = (out.len() * LANES).min(springs.len() - first);
     #[cfg(target_arch = "x86_64")]
     if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
         // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        unsafe { avx2::averaged_pass(lin, first, out, springs, class_of, frames, x, v) };
+        unsafe { avx2::averaged_pass(lin, first, n, out, springs, class_of, frames, x, v) };
         return;
     }
     let _ = isa;
-    averaged_pass_plain(model, first, out, springs, class_of, frames, x, v);
+    averaged_pass_plain(model, first, 0, n, out, springs, class_of, frames, x, v);
 }
 
 #[inline(always)]
@@ -267,21 +285,27 @@ pub fn averaged_pass<M: SpringModel>(
 fn averaged_pass_plain<M: SpringModel>(
     model: &M,
     first: usize,
-    out: &mut [AveragedTerm],
+    from: usize,
+    n: usize,
+    out: &mut [AveragedBlock],
     springs: &Springs,
     class_of: &[u32],
     frames: &[ClassFrame],
     x: &[DVec3],
     v: &[DVec3],
 ) {
-    for k in 0..out.len() {
+    for k in from..n {
         let s = first + k;
         let (i, j) = (springs.i[s] as usize, springs.j[s] as usize);
         let f = frames[class_of[s] as usize];
         let (uu, e) = frame(x[i] - x[j], f);
         let [dei, dvi] = model.predict(e, f.scale * v[i].dot(uu));
         let [dej, dvj] = model.predict(e, -(f.scale * v[j].dot(uu)));
-        out[k] = [uu.x, uu.y, uu.z, f.unscale * dei, f.unscale * dvi, f.unscale * dej, f.unscale * dvj];
+        let (blk, l) = (&mut out[k / LANES], k % LANES);
+        let vals = [uu.x, uu.y, uu.z, f.unscale * dei, f.unscale * dvi, f.unscale * dej, f.unscale * dvj];
+        for (r, val) in vals.into_iter().enumerate() {
+            blk[r][l] = val;
+        }
     }
 }
 
@@ -289,18 +313,18 @@ fn averaged_pass_plain<M: SpringModel>(
 /// springs, in adjacency order: `Σ c_end (±u)`.
 #[must_use]
 #[inline(always)]
-pub fn gather_averaged(signed_spring: &[u32], terms: &[AveragedTerm]) -> (DVec3, DVec3) {
+pub fn gather_averaged(signed_spring: &[u32], terms: &[AveragedBlock]) -> (DVec3, DVec3) {
     let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
     for &e in signed_spring {
         let s = (e & !SIGN_BIT) as usize;
-        let c = terms[s];
-        let u = DVec3::new(c[0], c[1], c[2]);
+        let (c, l) = (&terms[s / LANES], s % LANES);
+        let u = DVec3::new(c[0][l], c[1][l], c[2][l]);
         if e & SIGN_BIT == 0 {
-            sx += c[3] * u;
-            sv += c[4] * u;
+            sx += c[3][l] * u;
+            sv += c[4][l] * u;
         } else {
-            sx += -(c[5] * u);
-            sv += -(c[6] * u);
+            sx += -(c[5][l] * u);
+            sv += -(c[6][l] * u);
         }
     }
     (sx, sv)
@@ -336,14 +360,15 @@ mod avx2 {
         _mm256_xor_pd(a, _mm256_set1_pd(-0.0))
     }
 
-    /// `(u, e)` of `d`: `len = sqrt((dx² + dy²) + dz²)`, `u = d/len`, `e = σ(len − L)`.
+    /// `(u, e)` of `d`: `len = sqrt((dx² + dy²) + dz²)`, `u = d·(1/len)`, `e = σ(len − L)`.
     #[inline(always)]
     unsafe fn frame4(d: [V; 3], rest: V, scale: V) -> ([V; 3], V) {
         let len = _mm256_sqrt_pd(_mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
             _mm256_mul_pd(d[2], d[2]),
         ));
-        let u = [_mm256_div_pd(d[0], len), _mm256_div_pd(d[1], len), _mm256_div_pd(d[2], len)];
+        let inv = _mm256_div_pd(_mm256_set1_pd(1.0), len);
+        let u = [_mm256_mul_pd(d[0], inv), _mm256_mul_pd(d[1], inv), _mm256_mul_pd(d[2], inv)];
         (u, _mm256_mul_pd(scale, _mm256_sub_pd(len, rest)))
     }
 
@@ -415,7 +440,8 @@ mod avx2 {
         lin: &LinearSpring,
         train_dt: f64,
         first: usize,
-        out: &mut [super::SuperposedTerm],
+        n: usize,
+        out: &mut [super::SuperposedBlock],
         springs: &Springs,
         class_of: &[u32],
         frames: &[ClassFrame],
@@ -423,7 +449,6 @@ mod avx2 {
         v: &[DVec3],
     ) {
         let m = &Linear::from(lin);
-        let n = out.len();
         let (ii, jj) = (&springs.i[first..first + n], &springs.j[first..first + n]);
         let cc = &class_of[first..first + n];
         let full = n - n % LANES;
@@ -434,15 +459,12 @@ mod avx2 {
             let w = sdot(diff4(v, v, i, j), u, scale);
             let (cx, cv) = scaled::<true>(m, train_dt, e, w, unscale);
             let (a, b) = (scale_u(cx, u), scale_u(cv, u));
-            let mut o = [[0.0; LANES]; 6];
+            let blk = &mut out[k / LANES];
             for (r, val) in [a[0], a[1], a[2], b[0], b[1], b[2]].into_iter().enumerate() {
-                _mm256_storeu_pd(o[r].as_mut_ptr(), val);
-            }
-            for l in 0..LANES {
-                out[k + l] = [o[0][l], o[1][l], o[2][l], o[3][l], o[4][l], o[5][l]];
+                _mm256_storeu_pd(blk[r].as_mut_ptr(), val);
             }
         }
-        super::superposed_pass_plain(lin, train_dt, first + full, &mut out[full..n], springs, class_of, frames, x, v);
+        super::superposed_pass_plain(lin, train_dt, first, full, n, out, springs, class_of, frames, x, v);
     }
 
     #[target_feature(enable = "avx2")]
@@ -450,7 +472,8 @@ mod avx2 {
     pub(super) unsafe fn averaged_pass(
         lin: &LinearSpring,
         first: usize,
-        out: &mut [super::AveragedTerm],
+        n: usize,
+        out: &mut [super::AveragedBlock],
         springs: &Springs,
         class_of: &[u32],
         frames: &[ClassFrame],
@@ -458,7 +481,6 @@ mod avx2 {
         v: &[DVec3],
     ) {
         let m = &Linear::from(lin);
-        let n = out.len();
         let (ii, jj) = (&springs.i[first..first + n], &springs.j[first..first + n]);
         let cc = &class_of[first..first + n];
         let full = n - n % LANES;
@@ -470,15 +492,12 @@ mod avx2 {
             let wj = neg(sdot(axes4(v, j), u, scale));
             let (xi, vi) = scaled::<false>(m, 0.0, e, wi, unscale);
             let (xj, vj) = scaled::<false>(m, 0.0, e, wj, unscale);
-            let mut o = [[0.0; LANES]; 7];
+            let blk = &mut out[k / LANES];
             for (r, val) in [u[0], u[1], u[2], xi, vi, xj, vj].into_iter().enumerate() {
-                _mm256_storeu_pd(o[r].as_mut_ptr(), val);
-            }
-            for l in 0..LANES {
-                out[k + l] = [o[0][l], o[1][l], o[2][l], o[3][l], o[4][l], o[5][l], o[6][l]];
+                _mm256_storeu_pd(blk[r].as_mut_ptr(), val);
             }
         }
-        super::averaged_pass_plain(lin, first + full, &mut out[full..n], springs, class_of, frames, x, v);
+        super::averaged_pass_plain(lin, first, full, n, out, springs, class_of, frames, x, v);
     }
 
     /// The per-particle sums of either assembly (`SUPERPOSED`: relative velocity and the

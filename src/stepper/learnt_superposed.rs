@@ -45,7 +45,7 @@
 use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, LearntLayout, SuperposedTerm};
+use super::learnt_kernels::{self as lk, LearntLayout, SuperposedBlock};
 use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
@@ -65,7 +65,7 @@ pub struct LearntSuperposed<M> {
     strategy: Strategy,
     plain: bool,
     layout: Option<LearntLayout>,
-    terms: Vec<SuperposedTerm>,
+    terms: Vec<SuperposedBlock>,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
 }
@@ -112,7 +112,7 @@ impl<M: SpringModel> LearntSuperposed<M> {
             _ => (system.len(), 0),
         };
         self.terms.clear();
-        self.terms.resize(m, [0.0; 6]);
+        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 6]);
         self.next_position.clear();
         self.next_position.resize(n, DVec3::ZERO);
         self.next_velocity.clear();
@@ -124,7 +124,7 @@ impl<M: SpringModel> LearntSuperposed<M> {
     fn fits(&self, system: &System) -> bool {
         match &self.layout {
             Some(l) if l.fits(system) => match l.chosen {
-                Strategy::PerSpring => self.terms.len() == system.springs.len(),
+                Strategy::PerSpring => self.terms.len() == lk::blocks(system.springs.len()),
                 _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
             },
             _ => false,
@@ -163,7 +163,8 @@ impl<M: SpringModel> LearntSuperposed<M> {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
             let class_of = &l.layout.classes.of_spring;
-            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK, |first, out| {
+            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK / kernels::LANES, |first, out| {
+                let first = first * kernels::LANES;
                 lk::superposed_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
             });
         }
