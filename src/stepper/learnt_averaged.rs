@@ -105,7 +105,13 @@ impl<M: SpringModel> LearntAveraged<M> {
     }
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
-        let layout = LearntLayout::build(system, self.model.frame().rest_length, self.strategy, self.plain)?;
+        let layout = LearntLayout::build(
+            system,
+            self.model.frame().rest_length,
+            self.strategy,
+            lk::AVERAGED_PER_SPRING_MAX_SPRINGS,
+            self.plain,
+        )?;
         let (n, m) = match layout.chosen {
             Strategy::PerSpring => (0, system.springs.len()),
             _ => (system.len(), 0),

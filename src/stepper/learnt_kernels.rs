@@ -27,7 +27,11 @@
 //!
 //! For large scenes the per-spring buffers leave the cache, and the per-particle form (each
 //! particle evaluates its own springs, as the simple path) is used instead, as the reference
-//! stepper does. The AVX2 forms need the model's coefficients and run only for a
+//! stepper does. The learnt terms cost more arithmetic per spring than a force, so the
+//! per-spring form wins up to larger scenes than the reference's: measured on this machine
+//! (one thread), up to about 2 M springs (cloth-512x512) for the superposed assembly
+//! ([`SUPERPOSED_PER_SPRING_MAX_SPRINGS`]) and 0.5 M (cloth-256x256) for the averaged one,
+//! whose buffer and gather are larger ([`AVERAGED_PER_SPRING_MAX_SPRINGS`]). The AVX2 forms need the model's coefficients and run only for a
 //! [`LinearSpring`] ([`SpringModel::as_linear`]); other models take the scalar forms.
 
 use super::kernels::{Isa, Neighbour, LANES, SIGN_BIT};
@@ -558,6 +562,14 @@ mod avx2 {
     }
 }
 
+/// Largest scene, in springs, that [`super::LearntSuperposed`] steps per spring under
+/// [`super::Strategy::Auto`].
+pub const SUPERPOSED_PER_SPRING_MAX_SPRINGS: usize = 1 << 21;
+
+/// Largest scene, in springs, that [`super::LearntAveraged`] steps per spring under
+/// [`super::Strategy::Auto`].
+pub const AVERAGED_PER_SPRING_MAX_SPRINGS: usize = 1 << 19;
+
 /// What the fast learnt steppers read besides the particle state, built by `prepare`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct LearntLayout {
@@ -571,12 +583,13 @@ pub struct LearntLayout {
 
 impl LearntLayout {
     /// Builds the layout of `system` for a model trained at rest length
-    /// `training_rest_length`; `strategy` `Auto` picks per spring while a per-spring buffer of
-    /// the reference's size ([`super::AUTO_PER_SPRING_MAX_BYTES`]) holds the scene's springs.
+    /// `training_rest_length`; `strategy` `Auto` picks per spring for scenes of at most
+    /// `per_spring_max_springs` springs, per particle beyond.
     pub fn build(
         system: &crate::system::System,
         training_rest_length: f64,
         strategy: super::Strategy,
+        per_spring_max_springs: usize,
         plain: bool,
     ) -> crate::error::Result<Self> {
         use super::Strategy;
@@ -586,11 +599,7 @@ impl LearntLayout {
         }
         let frames = class_frames(&layout.classes.classes, training_rest_length);
         let chosen = match strategy {
-            Strategy::Auto
-                if system.springs.len() * std::mem::size_of::<DVec3>() <= super::AUTO_PER_SPRING_MAX_BYTES =>
-            {
-                Strategy::PerSpring
-            }
+            Strategy::Auto if system.springs.len() <= per_spring_max_springs => Strategy::PerSpring,
             Strategy::Auto => Strategy::PerParticle,
             s => s,
         };
