@@ -14,9 +14,9 @@
 //! symmetrically), and so is its scaling. Hence:
 //!
 //! * **superposed**: `w = σ (v_i − v_j)·u` is the same from both ends (two negated factors),
-//!   so are `e` and the prediction, and `j`'s contribution `c·u_j` is `−(c·u_i)` bit for bit.
-//!   One pass computes each spring's `Δx` and `Δv` contributions to its `i`
-//!   ([`SuperposedBlock`]); each particle then sums `±` them in adjacency order.
+//!   so are `e`, `1/|d|` and the prediction. One pass computes each spring's two scaled
+//!   predictions and `1/|d|` ([`SuperposedBlock`]); each particle then rebuilds its own
+//!   `u = (x_p − x_q)·(1/|d|)` (the simple path's bits) and sums `c u` in adjacency order.
 //! * **averaged**: `u` and `e` are shared; the own-velocity inputs are `w_i = σ v_i·u` and
 //!   `w_j = −(σ v_j·u)`. One pass computes `u` and the four scalars `σ⁻¹Δe`, `σ⁻¹Δv` of both
 //!   ends ([`AveragedBlock`]); the gather multiplies its end's scalars by `±u`.
@@ -28,10 +28,11 @@
 //! For large scenes the per-spring buffers leave the cache, and the per-particle form (each
 //! particle evaluates its own springs, as the simple path) is used instead, as the reference
 //! stepper does. The learnt terms cost more arithmetic per spring than a force, so the
-//! per-spring form wins up to larger scenes than the reference's: measured on this machine
-//! (one thread), up to about 2 M springs (cloth-512x512) for the superposed assembly
-//! ([`SUPERPOSED_PER_SPRING_MAX_SPRINGS`]) and 0.5 M (cloth-256x256) for the averaged one,
-//! whose buffer and gather are larger ([`AVERAGED_PER_SPRING_MAX_SPRINGS`]). The AVX2 forms need the model's coefficients and run only for a
+//! per-spring form wins up to larger scenes than the reference's: measured on this machine,
+//! the superposed form (24 bytes a spring, as the reference's buffer) at every benchmark
+//! size up to cloth-1024x1024 ([`SUPERPOSED_PER_SPRING_MAX_SPRINGS`], 8 M springs), the
+//! averaged one (56 bytes a spring) up to cloth-256x256 ([`AVERAGED_PER_SPRING_MAX_SPRINGS`],
+//! 0.5 M springs). The AVX2 forms need the model's coefficients and run only for a
 //! [`LinearSpring`] ([`SpringModel::as_linear`]); other models take the scalar forms.
 
 use super::kernels::{Isa, Neighbour, LANES, SIGN_BIT};
@@ -111,10 +112,11 @@ pub fn averaged_term<M: SpringModel>(model: &M, d: DVec3, v: DVec3, c: ClassFram
     ((c.unscale * de) * u, (c.unscale * dvel) * u)
 }
 
-/// Per-spring contributions of the superposed assembly to each spring's `i`, for a block of
-/// [`LANES`] springs: `[Δx_x, Δx_y, Δx_z, Δv_x, Δv_y, Δv_z][lane]` (so that the vector kernel
-/// stores whole registers).
-pub type SuperposedBlock = [[f64; LANES]; 6];
+/// Per-spring scalars of the superposed assembly, for a block of [`LANES`] springs:
+/// `[σ⁻¹(Δe − Δt w), σ⁻¹Δv, 1/|d|][lane]`, the same from both ends. The gather rebuilds each
+/// end's `u = (x_p − x_q)·(1/|d|)` from the positions: 24 bytes a spring, as the reference's
+/// force buffer, instead of 48 for the two vectors.
+pub type SuperposedBlock = [[f64; LANES]; 3];
 
 /// Number of blocks of [`LANES`] springs that hold `n` springs.
 #[must_use]
@@ -167,26 +169,37 @@ fn superposed_pass_plain<M: SpringModel>(
         let s = first + k;
         let (i, j) = (springs.i[s] as usize, springs.j[s] as usize);
         let c = frames[class_of[s] as usize];
-        let (a, b) = superposed_term(model, train_dt, x[i] - x[j], v[i] - v[j], c);
+        let d = x[i] - x[j];
+        let len = d.length();
+        let inv_len = 1.0 / len;
+        let u = d * inv_len;
+        let e = c.scale * (len - c.rest_length);
+        let w = c.scale * (v[i] - v[j]).dot(u);
+        let [de, dvel] = model.predict(e, w);
         let (blk, l) = (&mut out[k / LANES], k % LANES);
-        for (r, val) in [a.x, a.y, a.z, b.x, b.y, b.z].into_iter().enumerate() {
-            blk[r][l] = val;
-        }
+        (blk[0][l], blk[1][l], blk[2][l]) = (c.unscale * (de - train_dt * w), c.unscale * dvel, inv_len);
     }
 }
 
-/// Sums `(Σ ±Δx, Σ ±Δv)` of the per-spring terms over a particle's signed springs, in
-/// adjacency order.
+/// Sums `(Σ Δx terms, Σ Δv terms)` of a particle at `xp` over its springs, in adjacency
+/// order, from the per-spring scalars: `c_x u`, `c_v u` with `u = (x_p − x_q)·(1/|d|)`, the
+/// simple path's `u` bit for bit.
 #[must_use]
 #[inline(always)]
-pub fn gather_superposed(signed_spring: &[u32], terms: &[SuperposedBlock]) -> (DVec3, DVec3) {
+pub fn gather_superposed(
+    xp: DVec3,
+    neighbours: &[Neighbour],
+    signed_spring: &[u32],
+    x: &[DVec3],
+    terms: &[SuperposedBlock],
+) -> (DVec3, DVec3) {
     let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
-    for &e in signed_spring {
-        let sign = if e & SIGN_BIT != 0 { -1.0 } else { 1.0 };
+    for (nb, &e) in neighbours.iter().zip(signed_spring) {
         let s = (e & !SIGN_BIT) as usize;
         let (t, l) = (&terms[s / LANES], s % LANES);
-        sx += sign * DVec3::new(t[0][l], t[1][l], t[2][l]);
-        sv += sign * DVec3::new(t[3][l], t[4][l], t[5][l]);
+        let u = (xp - x[nb.other as usize]) * t[2][l];
+        sx += t[0][l] * u;
+        sv += t[1][l] * u;
     }
     (sx, sv)
 }
@@ -366,14 +379,14 @@ mod avx2 {
 
     /// `(u, e)` of `d`: `len = sqrt((dx² + dy²) + dz²)`, `u = d·(1/len)`, `e = σ(len − L)`.
     #[inline(always)]
-    unsafe fn frame4(d: [V; 3], rest: V, scale: V) -> ([V; 3], V) {
+    unsafe fn frame4(d: [V; 3], rest: V, scale: V) -> ([V; 3], V, V) {
         let len = _mm256_sqrt_pd(_mm256_add_pd(
             _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
             _mm256_mul_pd(d[2], d[2]),
         ));
         let inv = _mm256_div_pd(_mm256_set1_pd(1.0), len);
         let u = [_mm256_mul_pd(d[0], inv), _mm256_mul_pd(d[1], inv), _mm256_mul_pd(d[2], inv)];
-        (u, _mm256_mul_pd(scale, _mm256_sub_pd(len, rest)))
+        (u, _mm256_mul_pd(scale, _mm256_sub_pd(len, rest)), inv)
     }
 
     /// `σ (a·u)`, dot as `(a_x u_x + a_y u_y) + a_z u_z`.
@@ -459,12 +472,11 @@ mod avx2 {
         for k in (0..full).step_by(LANES) {
             let (i, j) = (&ii[k..k + LANES], &jj[k..k + LANES]);
             let (rest, scale, unscale) = class_lanes(frames, [cc[k], cc[k + 1], cc[k + 2], cc[k + 3]]);
-            let (u, e) = frame4(diff4(x, x, i, j), rest, scale);
+            let (u, e, inv) = frame4(diff4(x, x, i, j), rest, scale);
             let w = sdot(diff4(v, v, i, j), u, scale);
             let (cx, cv) = scaled::<true>(m, train_dt, e, w, unscale);
-            let (a, b) = (scale_u(cx, u), scale_u(cv, u));
             let blk = &mut out[k / LANES];
-            for (r, val) in [a[0], a[1], a[2], b[0], b[1], b[2]].into_iter().enumerate() {
+            for (r, val) in [cx, cv, inv].into_iter().enumerate() {
                 _mm256_storeu_pd(blk[r].as_mut_ptr(), val);
             }
         }
@@ -491,7 +503,7 @@ mod avx2 {
         for k in (0..full).step_by(LANES) {
             let (i, j) = (&ii[k..k + LANES], &jj[k..k + LANES]);
             let (rest, scale, unscale) = class_lanes(frames, [cc[k], cc[k + 1], cc[k + 2], cc[k + 3]]);
-            let (u, e) = frame4(diff4(x, x, i, j), rest, scale);
+            let (u, e, _) = frame4(diff4(x, x, i, j), rest, scale);
             let wi = sdot(axes4(v, i), u, scale);
             let wj = neg(sdot(axes4(v, j), u, scale));
             let (xi, vi) = scaled::<false>(m, 0.0, e, wi, unscale);
@@ -528,7 +540,7 @@ mod avx2 {
             let (rest, scale, unscale) = class_lanes(frames, [g[0].class, g[1].class, g[2].class, g[3].class]);
             let xq = axes4(x, &q);
             let d = [_mm256_sub_pd(xs[0], xq[0]), _mm256_sub_pd(xs[1], xq[1]), _mm256_sub_pd(xs[2], xq[2])];
-            let (u, e) = frame4(d, rest, scale);
+            let (u, e, _) = frame4(d, rest, scale);
             let w = if SUPERPOSED {
                 let vq = axes4(v, &q);
                 sdot([_mm256_sub_pd(vs[0], vq[0]), _mm256_sub_pd(vs[1], vq[1]), _mm256_sub_pd(vs[2], vq[2])], u, scale)
@@ -564,7 +576,7 @@ mod avx2 {
 
 /// Largest scene, in springs, that [`super::LearntSuperposed`] steps per spring under
 /// [`super::Strategy::Auto`].
-pub const SUPERPOSED_PER_SPRING_MAX_SPRINGS: usize = 1 << 21;
+pub const SUPERPOSED_PER_SPRING_MAX_SPRINGS: usize = 1 << 23;
 
 /// Largest scene, in springs, that [`super::LearntAveraged`] steps per spring under
 /// [`super::Strategy::Auto`].

@@ -113,12 +113,10 @@ impl<M: SpringModel> LearntSuperposed<M> {
             lk::SUPERPOSED_PER_SPRING_MAX_SPRINGS,
             self.plain,
         )?;
-        let (n, m) = match layout.chosen {
-            Strategy::PerSpring => (0, system.springs.len()),
-            _ => (system.len(), 0),
-        };
+        let n = system.len();
+        let m = if layout.chosen == Strategy::PerSpring { system.springs.len() } else { 0 };
         self.terms.clear();
-        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 6]);
+        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 3]);
         self.next_position.clear();
         self.next_position.resize(n, DVec3::ZERO);
         self.next_velocity.clear();
@@ -129,10 +127,11 @@ impl<M: SpringModel> LearntSuperposed<M> {
 
     fn fits(&self, system: &System) -> bool {
         match &self.layout {
-            Some(l) if l.fits(system) => match l.chosen {
-                Strategy::PerSpring => self.terms.len() == lk::blocks(system.springs.len()),
-                _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
-            },
+            Some(l) if l.fits(system) => {
+                (l.chosen != Strategy::PerSpring || self.terms.len() == lk::blocks(system.springs.len()))
+                    && self.next_position.len() == system.len()
+                    && self.next_velocity.len() == system.len()
+            }
             _ => false,
         }
     }
@@ -177,20 +176,27 @@ impl<M: SpringModel> LearntSuperposed<M> {
         let gravity = system.gravity;
         let training_mass = model.frame().mass;
         let adj = &system.adjacency;
-        let ps = &mut system.particles;
-        let (inv_mass, ext) = (&ps.inv_mass, &ps.external_force);
+        let ps = &system.particles;
+        let (x, v) = (&ps.position, &ps.velocity);
         let terms = &self.terms;
-        kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        // Into the second state buffer: the gather reads the other ends' old positions.
+        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
-                let w = inv_mass[p];
+                let (xp, vp) = (x[p], v[p]);
+                let w = ps.inv_mass[p];
                 if w == 0.0 {
+                    (xs[k], vs[k]) = (xp, vp);
                     continue;
                 }
-                let (sx, sv) = lk::gather_superposed(&l.layout.signed_spring[adj.range(p)], terms);
-                (xs[k], vs[k]) = superposed_update(xs[k], vs[k], sx, sv, training_mass, w, ext[p], gravity, dt);
+                let r = adj.range(p);
+                let (sx, sv) =
+                    lk::gather_superposed(xp, &l.layout.neighbours[r.clone()], &l.layout.signed_spring[r], x, terms);
+                (xs[k], vs[k]) = superposed_update(xp, vp, sx, sv, training_mass, w, ps.external_force[p], gravity, dt);
             }
         });
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
     }
 
     fn step_per_particle(&mut self, system: &mut System, dt: f64) {
