@@ -112,3 +112,21 @@ impl Error {
         Error::Io { path: path.into(), error: source }
     }
 }
+
+/// Checks that `value` is a positive finite number; the error names `field` and the value.
+pub fn check_positive(field: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, value, "must be a positive finite number"))
+    }
+}
+
+/// Checks that `value` is a non-negative finite number; the error names `field` and the value.
+pub fn check_non_negative(field: &str, value: f64) -> Result<()> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::invalid(field, value, "must be a non-negative finite number"))
+    }
+}

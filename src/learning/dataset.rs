@@ -23,7 +23,7 @@
 //!   from it.
 
 use super::npy;
-use crate::error::{Error, Result};
+use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::scene::builtin;
 use crate::stepper::{SemiImplicitEuler, Stepper};
 use crate::System;
@@ -98,22 +98,6 @@ impl Default for GenerateSettings {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a positive finite number"))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a non-negative finite number"))
-    }
-}
-
 impl GenerateSettings {
     /// Settings with the paper's defaults and a single stiffness `k`.
     #[must_use]
@@ -127,7 +111,7 @@ impl GenerateSettings {
             return Err(Error::invalid("stiffness", "[]", "list at least one stiffness"));
         }
         for (n, &k) in self.stiffness.iter().enumerate() {
-            positive(&format!("stiffness[{n}]"), k)?;
+            check_positive(&format!("stiffness[{n}]"), k)?;
             if self.stiffness[..n].contains(&k) {
                 return Err(Error::invalid(format!("stiffness[{n}]"), k, "is listed twice"));
             }
@@ -155,11 +139,11 @@ impl GenerateSettings {
 impl TrainingInfo {
     /// Checks every field; names the first bad one.
     pub fn check(&self) -> Result<()> {
-        positive("stiffness", self.stiffness)?;
-        non_negative("damping", self.damping)?;
-        positive("dt", self.dt)?;
-        positive("mass", self.mass)?;
-        positive("rest_length", self.rest_length)?;
+        check_positive("stiffness", self.stiffness)?;
+        check_non_negative("damping", self.damping)?;
+        check_positive("dt", self.dt)?;
+        check_positive("mass", self.mass)?;
+        check_positive("rest_length", self.rest_length)?;
         if self.stretches.is_empty() {
             return Err(Error::invalid("stretches", "[]", "list at least one initial stretch"));
         }
@@ -175,7 +159,7 @@ impl TrainingInfo {
         if self.steps == 0 {
             return Err(Error::invalid("steps", 0, "must be at least 1"));
         }
-        non_negative("noise", self.noise)?;
+        check_non_negative("noise", self.noise)?;
         Ok(())
     }
 

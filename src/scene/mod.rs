@@ -56,7 +56,7 @@
 
 pub mod builtin;
 
-use crate::error::{Error, Result};
+use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::system::{Particles, Springs, System, Topology};
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -263,24 +263,8 @@ pub struct PinSpec {
     pub position: Option<[f64; 3]>,
 }
 
-fn check_positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a positive finite number"))
-    }
-}
-
 /// Largest particle count a generator accepts: spring endpoints are stored as `u32`.
 pub const MAX_PARTICLES: usize = u32::MAX as usize;
-
-fn check_non_negative(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a non-negative finite number"))
-    }
-}
 
 impl SceneSpec {
     /// Parses a TOML scene. `origin` names the source in error messages.

@@ -4,7 +4,7 @@
 //! any subset. Unknown keys are refused, and [`ReproduceConfig::check`] names the first field
 //! with an invalid value.
 
-use crate::error::{Error, Result};
+use crate::error::{check_non_negative, check_positive, Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -174,28 +174,12 @@ impl Default for StabilityConfig {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a positive finite number"))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid(field, v, "must be a non-negative finite number"))
-    }
-}
-
 fn positive_list(field: &str, list: &[f64]) -> Result<()> {
     if list.is_empty() {
         return Err(Error::invalid(field, "[]", "list at least one value"));
     }
     for (n, &v) in list.iter().enumerate() {
-        positive(&format!("{field}[{n}]"), v)?;
+        check_positive(&format!("{field}[{n}]"), v)?;
         if list[..n].contains(&v) {
             return Err(Error::invalid(format!("{field}[{n}]"), v, "is listed twice"));
         }
@@ -251,8 +235,8 @@ impl ReproduceConfig {
     pub fn check(&self) -> Result<()> {
         positive_list("stiffness", &self.stiffness)?;
         positive_list("forces", &self.forces)?;
-        positive("dt", self.dt)?;
-        non_negative("damping", self.damping)?;
+        check_positive("dt", self.dt)?;
+        check_non_negative("damping", self.damping)?;
         if self.train_stretches.is_empty() {
             return Err(Error::invalid("train_stretches", "[]", "list at least one initial stretch"));
         }
@@ -265,13 +249,13 @@ impl ReproduceConfig {
             return Err(Error::invalid("train_steps", self.train_steps, "must be at least 2"));
         }
         let s = &self.search;
-        positive("search.dt_min", s.dt_min)?;
-        positive("search.dt_max", s.dt_max)?;
+        check_positive("search.dt_min", s.dt_min)?;
+        check_positive("search.dt_max", s.dt_max)?;
         if s.dt_max <= s.dt_min {
             return Err(Error::invalid("search.dt_max", s.dt_max, format!("must exceed search.dt_min = {}", s.dt_min)));
         }
-        non_negative("search.c_min", s.c_min)?;
-        non_negative("search.c_max", s.c_max)?;
+        check_non_negative("search.c_min", s.c_min)?;
+        check_non_negative("search.c_max", s.c_max)?;
         if s.c_max <= s.c_min {
             return Err(Error::invalid("search.c_max", s.c_max, format!("must exceed search.c_min = {}", s.c_min)));
         }
@@ -297,14 +281,14 @@ impl ReproduceConfig {
         }
         let f = &self.figure3;
         positive_list("figure3.stiffness", &f.stiffness)?;
-        non_negative("figure3.damping", f.damping)?;
+        check_non_negative("figure3.damping", f.damping)?;
         if f.steps == 0 {
             return Err(Error::invalid("figure3.steps", 0, "must be at least 1"));
         }
-        positive("figure3.large_stiffness", f.large_stiffness)?;
+        check_positive("figure3.large_stiffness", f.large_stiffness)?;
         let st = &self.stability;
-        positive("stability.k_min", st.k_min)?;
-        positive("stability.k_max", st.k_max)?;
+        check_positive("stability.k_min", st.k_min)?;
+        check_positive("stability.k_max", st.k_max)?;
         if st.k_max < st.k_min {
             return Err(Error::invalid(
                 "stability.k_max",
@@ -319,7 +303,7 @@ impl ReproduceConfig {
         if st.steps == 0 {
             return Err(Error::invalid("stability.steps", 0, "must be at least 1"));
         }
-        non_negative("stability.damping", st.damping)?;
+        check_non_negative("stability.damping", st.damping)?;
         for (field, name) in [
             ("cloth.scene", &self.cloth.scene),
             ("figure3.large_scene", &f.large_scene),
