@@ -20,8 +20,14 @@
 //! Both are bit-identical to the simple path and for any number of threads: every sum runs in
 //! the fixed adjacency order and belongs to one particle, whatever thread computes it.
 //! `tests/perf_equivalence.rs` checks both claims.
+//!
+//! Opt-in: [`SemiImplicitEuler::fast`] (`msm-semi-implicit-fast`) evaluates the spring force
+//! with [`Precision::Fast`], `u = d · (1/|d|)` (one division per spring instead of three). It
+//! is still f64 and bit-identical for any number of threads, strategy and kernel form, but it
+//! only agrees with the simple path to round-off (`tests/perf_fast_math.rs`). The default is
+//! [`Precision::Exact`].
 
-use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::kernels::{self, Isa, Precision, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::Stepper;
 use crate::error::Result;
 use crate::system::System;
@@ -88,6 +94,7 @@ pub const AUTO_PER_SPRING_MAX_BYTES: usize = 4 << 20;
 #[derive(Debug, Default, Clone)]
 pub struct SemiImplicitEuler {
     strategy: Strategy,
+    precision: Precision,
     force_plain: bool,
     chosen: Option<Strategy>,
     layout: StepLayout,
@@ -101,6 +108,25 @@ impl SemiImplicitEuler {
     #[must_use]
     pub fn with_strategy(strategy: Strategy) -> Self {
         SemiImplicitEuler { strategy, ..Default::default() }
+    }
+
+    /// The opt-in fast stepper: [`Precision::Fast`] with [`Strategy::Auto`].
+    #[must_use]
+    pub fn fast() -> Self {
+        Self::default().with_precision(Precision::Fast)
+    }
+
+    /// Sets the spring-force formula (default [`Precision::Exact`]).
+    #[must_use]
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+
+    /// The spring-force formula this stepper evaluates.
+    #[must_use]
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
@@ -118,13 +144,13 @@ impl SemiImplicitEuler {
     }
 
     fn step_per_spring(&mut self, system: &mut System, dt: f64) {
-        let layout = &self.layout;
+        let (layout, precision) = (&self.layout, self.precision);
         {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
             let f = &mut self.spring_force;
             kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
-                kernels::spring_pass(layout.isa, first, fx, fy, fz, springs, &layout.classes, x, v);
+                kernels::spring_pass(layout.isa, precision, first, fx, fy, fz, springs, &layout.classes, x, v);
             });
         }
         let gravity = system.gravity;
@@ -146,7 +172,7 @@ impl SemiImplicitEuler {
     }
 
     fn step_per_particle(&mut self, system: &mut System, dt: f64) {
-        let layout = &self.layout;
+        let (layout, precision) = (&self.layout, self.precision);
         let gravity = system.gravity;
         let adj = &system.adjacency;
         let ps = &system.particles;
@@ -161,7 +187,7 @@ impl SemiImplicitEuler {
                     continue;
                 }
                 let nb = &layout.neighbours[adj.range(p)];
-                let f = kernels::gather_twice(layout.isa, xp, vp, nb, x, v, &layout.classes.classes);
+                let f = kernels::gather_twice(layout.isa, precision, xp, vp, nb, x, v, &layout.classes.classes);
                 (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
             }
         });
@@ -172,7 +198,10 @@ impl SemiImplicitEuler {
 
 impl Stepper for SemiImplicitEuler {
     fn name(&self) -> &'static str {
-        "msm-semi-implicit"
+        match self.precision {
+            Precision::Exact => "msm-semi-implicit",
+            Precision::Fast => "msm-semi-implicit-fast",
+        }
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
