@@ -90,7 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !args.json {
         println!(
-            "{:<17} {:<18} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
+            "{:<17} {:<22} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
             "scene", "method", "thr", "particles", "springs", "ms/step", "min", "ms/frame", "springs/s", "speedup"
         );
     }
@@ -109,7 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .find(|(s, m, _)| *s == case.scene && *m == case.method)
             .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
         println!(
-            "{:<17} {:<18} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
+            "{:<17} {:<22} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
             r.scene,
             r.method.name(),
             r.threads,
