@@ -75,6 +75,7 @@ fn fast_agrees_with_exact_to_round_off_over_200_steps() {
         assert!(scale > 0.0, "{name}: empty cloth");
         let dx = exact.particles.position.iter().zip(&quick.particles.position).map(|(a, b)| (*a - *b).length());
         let max = dx.fold(0.0, f64::max);
+        eprintln!("{name}: max |Δx| after 200 steps = {max:e} m, cloth size {scale} m");
         assert!(max.is_finite() && max < 1e-12 * scale, "{name}: max |Δx| = {max:e} m, cloth size {scale} m");
         let moved =
             exact.particles.position.iter().zip(&sys.particles.position).any(|(a, b)| (*a - *b).length() > 1e-6);
