@@ -6,33 +6,28 @@
 //! `regcloth::stepper::learnt_kernels`), and every per-particle sum runs in adjacency order
 //! whatever thread computes it.
 
+mod common;
+use common::{assert_same, bits, run};
+
 use glam::DVec3;
-use regcloth::experiments::bench::thread_pool;
 use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame};
 use regcloth::stepper::{
     LearntAveraged, LearntSuperposed, SimpleLearntAveraged, SimpleLearntSuperposed, Stepper, Strategy,
 };
-use regcloth::{scene, System};
-
-fn bits(v: &[DVec3]) -> Vec<[u64; 3]> {
-    v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
-}
+use regcloth::System;
 
 /// A cloth in motion with a deterministic velocity field and an external force on some
 /// particles, so that every spring is stretched and damped and every term is exercised.
 fn moving(name: &str) -> (System, f64) {
-    let spec = scene::load(name).unwrap();
-    let mut sys = spec.build().unwrap();
-    for p in 0..sys.len() {
-        if !sys.particles.is_pinned(p) {
-            let t = p as f64;
-            sys.particles.velocity[p] = 0.3 * DVec3::new((t * 0.37).sin(), (t * 0.11).cos(), (t * 0.73).sin());
-            if p % 7 == 0 {
-                sys.particles.external_force[p] = DVec3::new(0.01, -0.02, 0.005 * (t * 0.3).cos());
-            }
+    let (mut sys, dt) = common::moving_cloth(name);
+    for p in (0..sys.len()).step_by(7) {
+        if sys.particles.is_pinned(p) {
+            continue;
         }
+        let t = p as f64;
+        sys.particles.external_force[p] = DVec3::new(0.01, -0.02, 0.005 * (t * 0.3).cos());
     }
-    (sys, spec.dt)
+    (sys, dt)
 }
 
 /// The exact model of the system's first spring, trained at rest length 0.7 (not the scene's),
@@ -58,23 +53,6 @@ impl SpringModel for Cubic {
     fn frame(&self) -> TrainingFrame {
         self.0.frame
     }
-}
-
-fn run(mut stepper: impl Stepper, mut sys: System, dt: f64, steps: usize, threads: usize) -> System {
-    let pool = thread_pool(threads).unwrap();
-    pool.install(|| {
-        stepper.prepare(&sys, dt).unwrap();
-        for _ in 0..steps {
-            stepper.step(&mut sys, dt);
-        }
-    });
-    sys
-}
-
-fn assert_same(a: &System, b: &System, what: &str) {
-    assert!(a.particles.position.iter().all(|x| x.is_finite()), "{what}: not finite");
-    assert_eq!(bits(&a.particles.position), bits(&b.particles.position), "{what}: positions differ");
-    assert_eq!(bits(&a.particles.velocity), bits(&b.particles.velocity), "{what}: velocities differ");
 }
 
 fn superposed_variants<M: SpringModel + Clone>(m: &M) -> Vec<(&'static str, LearntSuperposed<M>)> {

@@ -6,50 +6,17 @@
 //! keeps every bit-identity the exact stepper has: any number of threads, either strategy,
 //! plain or vector kernels.
 
+mod common;
+use common::{assert_same, bits, moving_cloth, run};
+
 use glam::DVec3;
-use regcloth::experiments::bench::thread_pool;
 use regcloth::stepper::{Precision, SemiImplicitEuler, Stepper, Strategy};
-use regcloth::{scene, System};
-
-fn bits(v: &[DVec3]) -> Vec<[u64; 3]> {
-    v.iter().map(|x| x.to_array().map(f64::to_bits)).collect()
-}
-
-/// The scene with a deterministic velocity field, so every spring is stretched and damped.
-fn moving_cloth(name: &str) -> (System, f64) {
-    let spec = scene::load(name).unwrap();
-    let mut sys = spec.build().unwrap();
-    for p in 0..sys.len() {
-        if !sys.particles.is_pinned(p) {
-            let t = p as f64;
-            sys.particles.velocity[p] = 0.3 * DVec3::new((t * 0.37).sin(), (t * 0.11).cos(), (t * 0.73).sin());
-        }
-    }
-    (sys, spec.dt)
-}
-
-fn run(mut stepper: SemiImplicitEuler, mut sys: System, dt: f64, steps: usize, threads: usize) -> System {
-    let pool = thread_pool(threads).unwrap();
-    pool.install(|| {
-        stepper.prepare(&sys, dt).unwrap();
-        for _ in 0..steps {
-            stepper.step(&mut sys, dt);
-        }
-    });
-    sys
-}
 
 /// Diagonal of the bounding box of the positions, m.
 fn size(x: &[DVec3]) -> f64 {
     let lo = x.iter().fold(DVec3::splat(f64::INFINITY), |a, &b| a.min(b));
     let hi = x.iter().fold(DVec3::splat(f64::NEG_INFINITY), |a, &b| a.max(b));
     (hi - lo).length()
-}
-
-fn assert_same(a: &System, b: &System, what: &str) {
-    assert!(a.particles.position.iter().all(|x| x.is_finite()), "{what}: not finite");
-    assert_eq!(bits(&a.particles.position), bits(&b.particles.position), "{what}: positions differ");
-    assert_eq!(bits(&a.particles.velocity), bits(&b.particles.velocity), "{what}: velocities differ");
 }
 
 fn fast(strategy: Strategy) -> SemiImplicitEuler {
