@@ -6,6 +6,13 @@
 //! ```text
 //! f_i = −( k (|d| − L) + c (v_i − v_j)·u ) u,     f_j = −f_i.
 //! ```
+//!
+//! The arithmetic is Warp's too (`eval_springs` in `warp/sim/integrator_euler.py`): the unit
+//! vector is `u = d · (1/|d|)`, one division per spring rather than one per axis. The divider
+//! bounds a cloth step, and the same operations in the same order as Warp's kernel make the
+//! comparison with it like for like. Swapping the ends negates the force exactly, bit for bit
+//! (`d`, `u` and the relative velocity are negated, `|d|` and the closing speed are not), which
+//! the fast steppers rely on.
 
 use glam::DVec3;
 
@@ -27,7 +34,7 @@ pub fn spring_force(
 ) -> DVec3 {
     let d = xi - xj;
     let len = d.length();
-    let u = d / len;
+    let u = d * (1.0 / len);
     let elongation = len - rest_length;
     let closing_speed = (vi - vj).dot(u);
     -(stiffness * elongation + damping * closing_speed) * u

@@ -13,6 +13,7 @@ use regcloth::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Str
 fn fast_variants() -> Vec<(&'static str, SemiImplicitEuler)> {
     vec![
         ("auto", SemiImplicitEuler::default()),
+        ("stencil plain", SemiImplicitEuler::with_strategy(Strategy::Stencil).plain_kernels()),
         ("per-spring", SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
         ("per-particle", SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
         ("per-spring plain", SemiImplicitEuler::with_strategy(Strategy::PerSpring).plain_kernels()),
@@ -26,7 +27,11 @@ fn fast_equals_simple_bit_for_bit_on_cloths_and_ropes() {
         let (sys, dt) = moving_cloth(name);
         let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), dt, 60, 1);
         assert_ne!(bits(&simple.particles.position), bits(&sys.particles.position), "{name}: nothing moved");
+        let is_grid = name != "rope-10";
         for (label, fast) in fast_variants() {
+            if label.starts_with("stencil") && !is_grid {
+                continue;
+            }
             let out = run(fast, sys.clone(), dt, 60, 2);
             assert_same(&out, &simple, &format!("{name}, {label}"));
         }
@@ -71,9 +76,12 @@ force = [-0.1, 0.0, 0.4]
 #[test]
 fn results_are_bit_identical_on_1_2_and_4_threads() {
     let (sys, dt) = moving_cloth(if cfg!(debug_assertions) { "cloth-96x80" } else { "cloth-256x256" });
-    for (label, make) in
-        [("per-spring", Strategy::PerSpring), ("per-particle", Strategy::PerParticle), ("auto", Strategy::Auto)]
-    {
+    for (label, make) in [
+        ("per-spring", Strategy::PerSpring),
+        ("per-particle", Strategy::PerParticle),
+        ("stencil", Strategy::Stencil),
+        ("auto", Strategy::Auto),
+    ] {
         let one = run(SemiImplicitEuler::with_strategy(make), sys.clone(), dt, 20, 1);
         for threads in [2, 4] {
             let many = run(SemiImplicitEuler::with_strategy(make), sys.clone(), dt, 20, threads);
@@ -86,14 +94,54 @@ fn results_are_bit_identical_on_1_2_and_4_threads() {
 }
 
 #[test]
-fn auto_strategy_switches_to_per_particle_for_large_scenes() {
-    let small = scene::load("warp-cloth-64").unwrap().build().unwrap();
-    let large = scene::load("cloth-300x300").unwrap().build().unwrap();
+fn auto_strategy_takes_the_stencil_on_grids_and_switches_by_size_elsewhere() {
+    let grid = scene::load("warp-cloth-64").unwrap().build().unwrap();
     let mut s = SemiImplicitEuler::default();
-    s.prepare(&small, 1e-3).unwrap();
+    s.prepare(&grid, 1e-3).unwrap();
+    assert_eq!(s.chosen_strategy(), Some(Strategy::Stencil));
+    // The same cloth with its topology forgotten has no stencil.
+    let mut points = grid.clone();
+    points.topology = regcloth::system::Topology::Points;
+    s.prepare(&points, 1e-3).unwrap();
     assert_eq!(s.chosen_strategy(), Some(Strategy::PerSpring));
+    let mut large = scene::load("cloth-300x300").unwrap().build().unwrap();
+    large.topology = regcloth::system::Topology::Points;
     s.prepare(&large, 1e-3).unwrap();
     assert_eq!(s.chosen_strategy(), Some(Strategy::PerParticle));
+}
+
+#[test]
+fn the_stencil_refuses_a_system_it_cannot_run_and_names_why() {
+    let (mut sys, dt) = moving_cloth("cloth-12x9");
+    // One spring with another stiffness breaks the uniform offset.
+    sys.springs.stiffness[5] *= 2.0;
+    let err = SemiImplicitEuler::with_strategy(Strategy::Stencil).prepare(&sys, dt).unwrap_err().to_string();
+    assert!(err.contains("strategy") && err.contains("differ in their parameters"), "{err}");
+    // ... and Auto then falls back to a general method, which still equals the simple path.
+    let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), dt, 30, 1);
+    let auto = run(SemiImplicitEuler::default(), sys, dt, 30, 2);
+    assert_same(&auto, &simple, "auto without a stencil");
+}
+
+#[test]
+fn the_stencil_handles_any_subset_of_spring_sets() {
+    for springs in [r#"["structural"]"#, r#"["shear"]"#, r#"["bend", "structural"]"#, r#"["shear", "bend"]"#] {
+        let text = format!(
+            "name = \"subset\"\ndt = 0.002\n[cloth]\nwidth = 13\nheight = 10\nspacing = 0.05\nmass = 0.02\n\
+             stiffness = 500.0\ndamping = 0.4\nsprings = {springs}\npins = \"top-corners\"\n"
+        );
+        let spec = scene::SceneSpec::from_toml(&text, std::path::Path::new("subset.toml")).unwrap();
+        let (mut sys, dt) = (spec.build().unwrap(), spec.dt);
+        for p in 0..sys.len() {
+            let t = p as f64;
+            sys.particles.velocity[p] = 0.2 * glam::DVec3::new((t * 0.3).sin(), (t * 0.7).cos(), t.sin());
+        }
+        let simple = run(SimpleSemiImplicitEuler::default(), sys.clone(), dt, 40, 1);
+        for threads in [1, 3] {
+            let stencil = run(SemiImplicitEuler::with_strategy(Strategy::Stencil), sys.clone(), dt, 40, threads);
+            assert_same(&stencil, &simple, &format!("{springs}, {threads} threads"));
+        }
+    }
 }
 
 #[test]

@@ -13,9 +13,9 @@ pub struct Args {
     /// (with --quick: warp-cloth-32, warp-cloth-64).
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
-    /// Methods, comma-separated: msm-semi-implicit, msm-semi-implicit-fast, msm-per-spring,
-    /// msm-per-particle, msm-simple, learnt-averaged, learnt-superposed. Default:
-    /// msm-semi-implicit, msm-semi-implicit-fast, learnt-averaged, learnt-superposed.
+    /// Methods, comma-separated: msm-semi-implicit, msm-per-spring, msm-per-particle,
+    /// msm-simple, learnt-averaged, learnt-superposed. Default: msm-semi-implicit,
+    /// learnt-averaged, learnt-superposed.
     #[arg(long, value_delimiter = ',')]
     methods: Vec<Method>,
     /// Thread counts, comma-separated; `all` is every available core. Default: 1,all.

@@ -36,9 +36,6 @@ pub const QUICK_SCENES: [&str; 2] = ["warp-cloth-32", "warp-cloth-64"];
 pub enum Method {
     /// The fast reference semi-implicit Euler, as every command uses it ([`Strategy::Auto`]).
     MsmSemiImplicit,
-    /// The opt-in fast formula ([`SemiImplicitEuler::fast`]: one division per spring,
-    /// round-off from the reference), [`Strategy::Auto`].
-    MsmSemiImplicitFast,
     /// The fast reference with [`Strategy::PerSpring`] forced.
     MsmPerSpring,
     /// The fast reference with [`Strategy::PerParticle`] forced.
@@ -53,9 +50,8 @@ pub enum Method {
 
 impl Method {
     /// Every method, in table order.
-    pub const ALL: [Method; 7] = [
+    pub const ALL: [Method; 6] = [
         Method::MsmSemiImplicit,
-        Method::MsmSemiImplicitFast,
         Method::MsmPerSpring,
         Method::MsmPerParticle,
         Method::MsmSimple,
@@ -64,15 +60,13 @@ impl Method {
     ];
 
     /// The methods of the default benchmark.
-    pub const DEFAULT: [Method; 4] =
-        [Method::MsmSemiImplicit, Method::MsmSemiImplicitFast, Method::LearntAveraged, Method::LearntSuperposed];
+    pub const DEFAULT: [Method; 3] = [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed];
 
     /// The name on the command line and in results.
     #[must_use]
     pub fn name(self) -> &'static str {
         match self {
             Method::MsmSemiImplicit => "msm-semi-implicit",
-            Method::MsmSemiImplicitFast => "msm-semi-implicit-fast",
             Method::MsmPerSpring => "msm-per-spring",
             Method::MsmPerParticle => "msm-per-particle",
             Method::MsmSimple => "msm-simple",
@@ -99,7 +93,6 @@ impl Method {
             Method::LearntAveraged => Box::new(LearntAveraged::new(model()?)),
             Method::LearntSuperposed => Box::new(LearntSuperposed::new(model()?)),
             Method::MsmSemiImplicit => Box::new(SemiImplicitEuler::default()),
-            Method::MsmSemiImplicitFast => Box::new(SemiImplicitEuler::fast()),
             Method::MsmPerSpring => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
             Method::MsmPerParticle => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
             Method::MsmSimple => Box::new(SimpleSemiImplicitEuler::default()),

@@ -20,15 +20,9 @@
 //!
 //! Why the per-particle evaluation is exact: for a spring `(i, j)` seen from `j`, the
 //! reference adds `−1 · f(x_i, x_j, v_i, v_j)`. Evaluating `f(x_j, x_i, v_j, v_i)` instead
-//! negates `d` and the relative velocity exactly, leaves `|d|` and the closing speed unchanged
-//! (their products are of two negated factors) and negates `u`, so it gives the same bits.
-//!
-//! **Opt-in fast formula** ([`Precision::Fast`], [`spring_force_fast`]): `u = d · (1/|d|)`,
-//! one division per spring instead of three. Still f64, and still the same bits on any number
-//! of threads and for both strategies and both kernel forms (the negation argument above holds:
-//! `−d · (1/|d|)` is `−(d · (1/|d|))` exactly), but no longer bit-identical to the simple path:
-//! each component of `u` may differ from `d/|d|` by one rounding. The default is
-//! [`Precision::Exact`].
+//! negates `d` and the relative velocity exactly, leaves `|d|`, `1/|d|` and the closing speed
+//! unchanged (their products are of two negated factors) and negates `u = d · (1/|d|)`, so it
+//! gives the same bits.
 //!
 //! Parallelism: [`for_each_chunk2`] splits an array into fixed chunks and runs them on the
 //! current rayon pool (a bench installs a pool of N threads). Scenes smaller than one chunk,
@@ -162,47 +156,11 @@ pub fn kick_drift(
     (x + dt * v1, v1)
 }
 
-/// Which spring-force formula the kernels evaluate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Precision {
-    /// [`forces::spring_force`]: `u = d/|d|` (three divisions), bit-identical to the simple path.
-    #[default]
-    Exact,
-    /// [`spring_force_fast`]: `u = d · (1/|d|)` (one division), within round-off of the exact one.
-    Fast,
-}
-
-/// The spring force of [`forces::spring_force`], N, with the unit vector computed as
-/// `u = d · (1/|d|)`: one division instead of three. Each component of `u` may differ from
-/// `d/|d|` by one rounding, so the force agrees with the exact one to round-off.
+/// [`forces::spring_force`] with the parameters of a spring class.
 #[must_use]
 #[inline(always)]
-pub fn spring_force_fast(
-    xi: DVec3,
-    xj: DVec3,
-    vi: DVec3,
-    vj: DVec3,
-    rest_length: f64,
-    stiffness: f64,
-    damping: f64,
-) -> DVec3 {
-    let d = xi - xj;
-    let len = d.length();
-    let u = d * (1.0 / len);
-    let elongation = len - rest_length;
-    let closing_speed = (vi - vj).dot(u);
-    -(stiffness * elongation + damping * closing_speed) * u
-}
-
-/// [`forces::spring_force`] or, with `FAST`, [`spring_force_fast`].
-#[must_use]
-#[inline(always)]
-fn spring_force_of<const FAST: bool>(xi: DVec3, xj: DVec3, vi: DVec3, vj: DVec3, c: SpringClass) -> DVec3 {
-    if FAST {
-        spring_force_fast(xi, xj, vi, vj, c.rest_length, c.stiffness, c.damping)
-    } else {
-        forces::spring_force(xi, xj, vi, vj, c.rest_length, c.stiffness, c.damping)
-    }
+fn spring_force_of(xi: DVec3, xj: DVec3, vi: DVec3, vj: DVec3, c: SpringClass) -> DVec3 {
+    forces::spring_force(xi, xj, vi, vj, c.rest_length, c.stiffness, c.damping)
 }
 
 /// Which form of the kernels runs: all give the same bits.
@@ -274,10 +232,10 @@ impl SpringForces {
 
 /// Sum of the spring forces on a particle at `(xp, vp)`, each spring evaluated from its side,
 /// over its neighbours in adjacency order (the per-particle method), one
-/// [`forces::spring_force`] (with `FAST`: [`spring_force_fast`]) per neighbour.
+/// [`forces::spring_force`] per neighbour.
 #[must_use]
 #[inline(always)]
-pub fn gather_twice_plain<const FAST: bool>(
+pub fn gather_twice_plain(
     xp: DVec3,
     vp: DVec3,
     neighbours: &[Neighbour],
@@ -288,19 +246,17 @@ pub fn gather_twice_plain<const FAST: bool>(
     let mut sum = DVec3::ZERO;
     for nb in neighbours {
         let q = nb.other as usize;
-        sum += spring_force_of::<FAST>(xp, x[q], vp, v[q], classes[nb.class as usize]);
+        sum += spring_force_of(xp, x[q], vp, v[q], classes[nb.class as usize]);
     }
     sum
 }
 
-/// [`gather_twice_plain`] with the formula `precision` selects, in the form `isa` selects
-/// (both forms give the same bits).
+/// [`gather_twice_plain`] in the form `isa` selects (both forms give the same bits).
 #[must_use]
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn gather_twice(
     isa: Isa,
-    precision: Precision,
     xp: DVec3,
     vp: DVec3,
     neighbours: &[Neighbour],
@@ -308,15 +264,11 @@ pub fn gather_twice(
     v: &[DVec3],
     classes: &[SpringClass],
 ) -> DVec3 {
-    match (isa, precision) {
+    match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        (Isa::Avx2, Precision::Exact) => unsafe { avx2::gather_twice::<false>(xp, vp, neighbours, x, v, classes) },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        (Isa::Avx2, Precision::Fast) => unsafe { avx2::gather_twice::<true>(xp, vp, neighbours, x, v, classes) },
-        (_, Precision::Exact) => gather_twice_plain::<false>(xp, vp, neighbours, x, v, classes),
-        (_, Precision::Fast) => gather_twice_plain::<true>(xp, vp, neighbours, x, v, classes),
+        Isa::Avx2 => unsafe { avx2::gather_twice(xp, vp, neighbours, x, v, classes) },
+        _ => gather_twice_plain(xp, vp, neighbours, x, v, classes),
     }
 }
 
@@ -334,11 +286,11 @@ pub fn gather_signed(signed_spring: &[u32], f: &SpringForces) -> DVec3 {
 }
 
 /// Forces of springs `first..first + fx.len()` on their particle `i`, into `(fx, fy, fz)`: one
-/// [`forces::spring_force`] (with `FAST`: [`spring_force_fast`]) per spring (the plain form of
+/// [`forces::spring_force`] per spring (the plain form of
 /// [`spring_pass`]).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn spring_pass_plain<const FAST: bool>(
+pub fn spring_pass_plain(
     first: usize,
     fx: &mut [f64],
     fy: &mut [f64],
@@ -353,18 +305,16 @@ pub fn spring_pass_plain<const FAST: bool>(
     let cc = &classes.of_spring[first..first + n];
     for k in 0..n {
         let (i, j) = (ii[k] as usize, jj[k] as usize);
-        let f = spring_force_of::<FAST>(x[i], x[j], v[i], v[j], classes.classes[cc[k] as usize]);
+        let f = spring_force_of(x[i], x[j], v[i], v[j], classes.classes[cc[k] as usize]);
         (fx[k], fy[k], fz[k]) = (f.x, f.y, f.z);
     }
 }
 
-/// [`spring_pass_plain`] with the formula `precision` selects, in the form `isa` selects
-/// (both forms give the same bits).
+/// [`spring_pass_plain`] in the form `isa` selects (both forms give the same bits).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn spring_pass(
     isa: Isa,
-    precision: Precision,
     first: usize,
     fx: &mut [f64],
     fy: &mut [f64],
@@ -374,24 +324,17 @@ pub fn spring_pass(
     x: &[DVec3],
     v: &[DVec3],
 ) {
-    match (isa, precision) {
+    match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        (Isa::Avx2, Precision::Exact) => unsafe {
-            avx2::spring_pass::<false>(first, fx, fy, fz, springs, classes, x, v)
-        },
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: as above.
-        (Isa::Avx2, Precision::Fast) => unsafe { avx2::spring_pass::<true>(first, fx, fy, fz, springs, classes, x, v) },
-        (_, Precision::Exact) => spring_pass_plain::<false>(first, fx, fy, fz, springs, classes, x, v),
-        (_, Precision::Fast) => spring_pass_plain::<true>(first, fx, fy, fz, springs, classes, x, v),
+        Isa::Avx2 => unsafe { avx2::spring_pass(first, fx, fy, fz, springs, classes, x, v) },
+        _ => spring_pass_plain(first, fx, fy, fz, springs, classes, x, v),
     }
 }
 
 /// The AVX2 kernels: [`forces::spring_force`] on four springs at once, with the scalar
 /// formula's operations in its order (IEEE square root, division, multiplication and
 /// addition are exact per lane, and nothing is fused), so every lane gives the scalar bits.
-/// With `FAST` they evaluate [`super::spring_force_fast`] the same way.
 #[cfg(target_arch = "x86_64")]
 #[allow(clippy::needless_range_loop)] // lane loops read clearer with the lane index
 mod avx2 {
@@ -400,10 +343,10 @@ mod avx2 {
     use glam::DVec3;
     use std::arch::x86_64::*;
 
-    /// `−(k (|d| − L) + c dv·u) u` with `u = d/|d|` (with `FAST`: `u = d · (1/|d|)`), per lane.
+    /// `−(k (|d| − L) + c dv·u) u` with `u = d · (1/|d|)`, per lane.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn force4<const FAST: bool>(
+    unsafe fn force4(
         dx: __m256d,
         dy: __m256d,
         dz: __m256d,
@@ -418,12 +361,8 @@ mod avx2 {
             _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
             _mm256_mul_pd(dz, dz),
         ));
-        let (ux, uy, uz) = if FAST {
-            let inv = _mm256_div_pd(_mm256_set1_pd(1.0), len);
-            (_mm256_mul_pd(dx, inv), _mm256_mul_pd(dy, inv), _mm256_mul_pd(dz, inv))
-        } else {
-            (_mm256_div_pd(dx, len), _mm256_div_pd(dy, len), _mm256_div_pd(dz, len))
-        };
+        let inv = _mm256_div_pd(_mm256_set1_pd(1.0), len);
+        let (ux, uy, uz) = (_mm256_mul_pd(dx, inv), _mm256_mul_pd(dy, inv), _mm256_mul_pd(dz, inv));
         let elongation = _mm256_sub_pd(len, rest);
         let closing =
             _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(dvx, ux), _mm256_mul_pd(dvy, uy)), _mm256_mul_pd(dvz, uz));
@@ -439,7 +378,7 @@ mod avx2 {
 
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
-    pub(super) unsafe fn spring_pass<const FAST: bool>(
+    pub(super) unsafe fn spring_pass(
         first: usize,
         fx: &mut [f64],
         fy: &mut [f64],
@@ -466,7 +405,7 @@ mod avx2 {
                 let c = table[cc[k + l] as usize];
                 (par[0][l], par[1][l], par[2][l]) = (c.rest_length, c.stiffness, c.damping);
             }
-            let f = force4::<FAST>(
+            let f = force4(
                 lanes(d[0]),
                 lanes(d[1]),
                 lanes(d[2]),
@@ -481,7 +420,7 @@ mod avx2 {
             _mm256_storeu_pd(fy.as_mut_ptr().add(k), f[1]);
             _mm256_storeu_pd(fz.as_mut_ptr().add(k), f[2]);
         }
-        super::spring_pass_plain::<FAST>(
+        super::spring_pass_plain(
             first + full,
             &mut fx[full..n],
             &mut fy[full..n],
@@ -494,7 +433,7 @@ mod avx2 {
     }
 
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn gather_twice<const FAST: bool>(
+    pub(super) unsafe fn gather_twice(
         xp: DVec3,
         vp: DVec3,
         neighbours: &[Neighbour],
@@ -517,7 +456,7 @@ mod avx2 {
                 let c = classes[g[l].class as usize];
                 (par[0][l], par[1][l], par[2][l]) = (c.rest_length, c.stiffness, c.damping);
             }
-            let f = force4::<FAST>(
+            let f = force4(
                 _mm256_sub_pd(xpx, lanes(q[0])),
                 _mm256_sub_pd(xpy, lanes(q[1])),
                 _mm256_sub_pd(xpz, lanes(q[2])),
@@ -539,7 +478,7 @@ mod avx2 {
         }
         for nb in groups.remainder() {
             let q = nb.other as usize;
-            sum += spring_force_of::<FAST>(xp, x[q], vp, v[q], classes[nb.class as usize]);
+            sum += spring_force_of(xp, x[q], vp, v[q], classes[nb.class as usize]);
         }
         sum
     }
@@ -632,12 +571,11 @@ mod tests {
         for isa in isas {
             let mut f = SpringForces::default();
             f.resize(sys.springs.len());
-            spring_pass(isa, Precision::Exact, 0, &mut f.x, &mut f.y, &mut f.z, &sys.springs, &layout.classes, x, v);
+            spring_pass(isa, 0, &mut f.x, &mut f.y, &mut f.z, &sys.springs, &layout.classes, x, v);
             for p in 0..sys.len() {
                 let r = sys.adjacency.range(p);
                 let a = gather_twice(
                     isa,
-                    Precision::Exact,
                     x[p],
                     v[p],
                     &layout.neighbours[r.clone()],
@@ -645,62 +583,6 @@ mod tests {
                     v,
                     &layout.classes.classes,
                 );
-                let b = gather_signed(&layout.signed_spring[r], &f);
-                assert_eq!(bits(a), bits(reference[p]), "{isa:?} per particle, particle {p}");
-                assert_eq!(bits(b), bits(reference[p]), "{isa:?} per spring, particle {p}");
-            }
-        }
-    }
-
-    #[test]
-    fn fast_formula_is_within_round_off_of_the_exact_one() {
-        let (xi, xj) = (DVec3::new(0.3, -0.2, 1.1), DVec3::new(-0.05, 0.4, 0.93));
-        let (vi, vj) = (DVec3::new(1.0, 0.5, -2.0), DVec3::new(-0.3, 0.1, 0.7));
-        let exact = forces::spring_force(xi, xj, vi, vj, 0.5, 120.0, 0.8);
-        let fast = spring_force_fast(xi, xj, vi, vj, 0.5, 120.0, 0.8);
-        assert!((fast - exact).length() <= 1e-14 * exact.length(), "{fast} vs {exact}");
-        // The fast formula is antisymmetric in the two ends, bit for bit.
-        let back = spring_force_fast(xj, xi, vj, vi, 0.5, 120.0, 0.8);
-        assert_eq!((-back).to_array().map(f64::to_bits), fast.to_array().map(f64::to_bits));
-    }
-
-    #[test]
-    fn every_fast_kernel_gives_the_fast_formula_bits() {
-        let mut sys = scene::load("cloth-9x7").unwrap().build().unwrap();
-        for p in 0..sys.len() {
-            let t = p as f64;
-            sys.particles.position[p] += 0.01 * DVec3::new((t * 0.7).sin(), (t * 1.3).cos(), (t * 0.4).sin());
-            sys.particles.velocity[p] = DVec3::new((t * 0.9).cos(), (t * 0.2).sin(), (t * 1.7).cos());
-        }
-        let layout = StepLayout::build(&sys).unwrap();
-        let (x, v, sp) = (&sys.particles.position, &sys.particles.velocity, &sys.springs);
-        // Reference: the fast formula per spring, summed with its sign in adjacency order.
-        let reference: Vec<DVec3> = (0..sys.len())
-            .map(|p| {
-                let mut sum = DVec3::ZERO;
-                for slot in sys.adjacency.range(p) {
-                    let s = sys.adjacency.spring[slot] as usize;
-                    let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
-                    let f =
-                        spring_force_fast(x[i], x[j], v[i], v[j], sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
-                    sum += sys.adjacency.sign[slot] * f;
-                }
-                sum
-            })
-            .collect();
-        let bits = |f: DVec3| f.to_array().map(f64::to_bits);
-        let mut isas = vec![Isa::Plain];
-        if Isa::detect() != Isa::Plain {
-            isas.push(Isa::detect());
-        }
-        for isa in isas {
-            let mut f = SpringForces::default();
-            f.resize(sp.len());
-            spring_pass(isa, Precision::Fast, 0, &mut f.x, &mut f.y, &mut f.z, sp, &layout.classes, x, v);
-            for p in 0..sys.len() {
-                let r = sys.adjacency.range(p);
-                let nb = &layout.neighbours[r.clone()];
-                let a = gather_twice(isa, Precision::Fast, x[p], v[p], nb, x, v, &layout.classes.classes);
                 let b = gather_signed(&layout.signed_spring[r], &f);
                 assert_eq!(bits(a), bits(reference[p]), "{isa:?} per particle, particle {p}");
                 assert_eq!(bits(b), bits(reference[p]), "{isa:?} per spring, particle {p}");

@@ -12,6 +12,7 @@
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
 
 mod explicit_euler;
+pub mod grid_stencil;
 pub mod kernels;
 mod learnt_averaged;
 pub mod learnt_frame;
@@ -20,7 +21,6 @@ mod learnt_superposed;
 mod semi_implicit_euler;
 
 pub use explicit_euler::ExplicitEuler;
-pub use kernels::Precision;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};

@@ -11,25 +11,23 @@
 //! * [`SimpleSemiImplicitEuler`]: the plain reference. Spring forces gathered per particle
 //!   over the adjacency by [`System::spring_forces_into`], then a serial kick and drift.
 //! * [`SemiImplicitEuler`]: the fast stepper every command uses. It runs on the current rayon
-//!   pool and picks one of two exact methods (see [`super::kernels`]):
-//!   [`Strategy::PerSpring`] computes each spring once into a buffer and gathers it,
-//!   [`Strategy::PerParticle`] has each particle evaluate its own springs and fuses the kick
-//!   and drift into that gather. [`Strategy::Auto`] (the default) uses the first while the
-//!   spring buffer fits in cache and the second beyond.
+//!   pool and picks one of three exact methods: [`Strategy::Stencil`] (see
+//!   [`super::grid_stencil`]) runs a grid cloth as a row stencil with no index lists; on other
+//!   systems (see [`super::kernels`]) [`Strategy::PerSpring`] computes each spring once into a
+//!   buffer and gathers it, and [`Strategy::PerParticle`] has each particle evaluate its own
+//!   springs and fuses the kick and drift into that gather. [`Strategy::Auto`] (the default)
+//!   takes the stencil where it applies, else the per-spring method while its spring buffer
+//!   fits in cache and the per-particle one beyond.
 //!
-//! Both are bit-identical to the simple path and for any number of threads: every sum runs in
+//! All are bit-identical to the simple path and for any number of threads: every sum runs in
 //! the fixed adjacency order and belongs to one particle, whatever thread computes it.
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
-//! Opt-in: [`SemiImplicitEuler::fast`] (`msm-semi-implicit-fast`) evaluates the spring force
-//! with [`Precision::Fast`], `u = d · (1/|d|)` (one division per spring instead of three). It
-//! is still f64 and bit-identical for any number of threads, strategy and kernel form, but it
-//! only agrees with the simple path to round-off (`tests/perf_fast_math.rs`). The default is
-//! [`Precision::Exact`].
 
-use super::kernels::{self, Isa, Precision, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::grid_stencil::{self, BlockScratch, GridStencil};
+use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::Stepper;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::system::System;
 use glam::DVec3;
 
@@ -69,10 +67,14 @@ impl Stepper for SimpleSemiImplicitEuler {
 /// How [`SemiImplicitEuler`] gets the spring forces. All give the same bits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Strategy {
-    /// [`Strategy::PerSpring`] while the per-spring force buffer is at most
-    /// [`AUTO_PER_SPRING_MAX_BYTES`], [`Strategy::PerParticle`] beyond.
+    /// [`Strategy::Stencil`] where it applies, else [`Strategy::PerSpring`] while the
+    /// per-spring force buffer is at most [`AUTO_PER_SPRING_MAX_BYTES`], else
+    /// [`Strategy::PerParticle`].
     #[default]
     Auto,
+    /// A grid cloth as a row stencil ([`GridStencil`]): each spring once per row block, no
+    /// index lists. `prepare` fails on a system that is not such a grid.
+    Stencil,
     /// Each spring once into a buffer, then a per-particle signed gather with kick and drift.
     PerSpring,
     /// Each particle evaluates its own springs (each spring twice), kick and drift fused,
@@ -94,13 +96,16 @@ pub const AUTO_PER_SPRING_MAX_BYTES: usize = 4 << 20;
 #[derive(Debug, Default, Clone)]
 pub struct SemiImplicitEuler {
     strategy: Strategy,
-    precision: Precision,
     force_plain: bool,
     chosen: Option<Strategy>,
     layout: StepLayout,
     spring_force: SpringForces,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
+    stencil: Option<GridStencil>,
+    block_rows: usize,
+    blocks: Vec<BlockScratch>,
+    stencil_springs: usize,
 }
 
 impl SemiImplicitEuler {
@@ -108,25 +113,6 @@ impl SemiImplicitEuler {
     #[must_use]
     pub fn with_strategy(strategy: Strategy) -> Self {
         SemiImplicitEuler { strategy, ..Default::default() }
-    }
-
-    /// The opt-in fast stepper: [`Precision::Fast`] with [`Strategy::Auto`].
-    #[must_use]
-    pub fn fast() -> Self {
-        Self::default().with_precision(Precision::Fast)
-    }
-
-    /// Sets the spring-force formula (default [`Precision::Exact`]).
-    #[must_use]
-    pub fn with_precision(mut self, precision: Precision) -> Self {
-        self.precision = precision;
-        self
-    }
-
-    /// The spring-force formula this stepper evaluates.
-    #[must_use]
-    pub fn precision(&self) -> Precision {
-        self.precision
     }
 
     /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
@@ -144,13 +130,13 @@ impl SemiImplicitEuler {
     }
 
     fn step_per_spring(&mut self, system: &mut System, dt: f64) {
-        let (layout, precision) = (&self.layout, self.precision);
+        let layout = &self.layout;
         {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
             let f = &mut self.spring_force;
             kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
-                kernels::spring_pass(layout.isa, precision, first, fx, fy, fz, springs, &layout.classes, x, v);
+                kernels::spring_pass(layout.isa, first, fx, fy, fz, springs, &layout.classes, x, v);
             });
         }
         let gravity = system.gravity;
@@ -171,8 +157,32 @@ impl SemiImplicitEuler {
         });
     }
 
+    fn step_stencil(&mut self, system: &mut System, dt: f64) {
+        let stencil = self.stencil.as_ref().expect("prepared for a stencil");
+        let isa = self.layout.isa;
+        let chunk = self.block_rows * stencil.width;
+        let sys = &*system;
+        if self.blocks.len() == 1 {
+            let (x, v) = (&mut self.next_position, &mut self.next_velocity);
+            grid_stencil::step_block(isa, stencil, sys, dt, 0, x, v, &mut self.blocks[0]);
+        } else {
+            use rayon::prelude::*;
+            let rows = self.block_rows;
+            self.next_position
+                .par_chunks_mut(chunk)
+                .zip(self.next_velocity.par_chunks_mut(chunk))
+                .zip(self.blocks.par_iter_mut())
+                .enumerate()
+                .for_each(|(b, ((x, v), scratch))| {
+                    grid_stencil::step_block(isa, stencil, sys, dt, b * rows, x, v, scratch);
+                });
+        }
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+    }
+
     fn step_per_particle(&mut self, system: &mut System, dt: f64) {
-        let (layout, precision) = (&self.layout, self.precision);
+        let layout = &self.layout;
         let gravity = system.gravity;
         let adj = &system.adjacency;
         let ps = &system.particles;
@@ -187,7 +197,7 @@ impl SemiImplicitEuler {
                     continue;
                 }
                 let nb = &layout.neighbours[adj.range(p)];
-                let f = kernels::gather_twice(layout.isa, precision, xp, vp, nb, x, v, &layout.classes.classes);
+                let f = kernels::gather_twice(layout.isa, xp, vp, nb, x, v, &layout.classes.classes);
                 (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
             }
         });
@@ -198,10 +208,7 @@ impl SemiImplicitEuler {
 
 impl Stepper for SemiImplicitEuler {
     fn name(&self) -> &'static str {
-        match self.precision {
-            Precision::Exact => "msm-semi-implicit",
-            Precision::Fast => "msm-semi-implicit-fast",
-        }
+        "msm-semi-implicit"
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
@@ -215,6 +222,7 @@ impl Stepper for SemiImplicitEuler {
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
         match self.chosen {
+            Some(Strategy::Stencil) => self.step_stencil(system, dt),
             Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
             _ => self.step_per_particle(system, dt),
         }
@@ -225,6 +233,11 @@ impl SemiImplicitEuler {
     /// True if the layout and buffers were built for a system of this shape.
     fn fits(&self, system: &System) -> bool {
         let buffers = match self.chosen {
+            Some(Strategy::Stencil) => {
+                return self.next_position.len() == system.len()
+                    && self.stencil.as_ref().is_some_and(|s| s.width * s.height == system.len())
+                    && self.stencil_springs == system.springs.len();
+            }
             Some(Strategy::PerSpring) => self.spring_force.len() == system.springs.len(),
             Some(_) => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
             None => false,
@@ -235,6 +248,17 @@ impl SemiImplicitEuler {
     }
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        self.stencil = None;
+        self.blocks.clear();
+        if matches!(self.strategy, Strategy::Auto | Strategy::Stencil) {
+            match GridStencil::detect(system) {
+                Ok(stencil) => return self.prepare_stencil(system, stencil),
+                Err(why) if self.strategy == Strategy::Stencil => {
+                    return Err(Error::invalid("strategy", "stencil", why));
+                }
+                Err(_) => {}
+            }
+        }
         self.layout = StepLayout::build(system)?;
         if self.force_plain {
             self.layout.isa = Isa::Plain;
@@ -256,6 +280,22 @@ impl SemiImplicitEuler {
         self.next_position.resize(n, DVec3::ZERO);
         self.next_velocity.clear();
         self.next_velocity.resize(n, DVec3::ZERO);
+        Ok(())
+    }
+
+    fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
+        self.layout = StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
+        let (rows, count) = grid_stencil::blocks(stencil.height, rayon::current_num_threads());
+        self.block_rows = rows;
+        self.blocks = grid_stencil::scratch(&stencil, count);
+        self.stencil = Some(stencil);
+        self.stencil_springs = system.springs.len();
+        self.chosen = Some(Strategy::Stencil);
+        self.spring_force.resize(0);
+        for buffer in [&mut self.next_position, &mut self.next_velocity] {
+            buffer.clear();
+            buffer.resize(system.len(), DVec3::ZERO);
+        }
         Ok(())
     }
 }
