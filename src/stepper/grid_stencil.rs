@@ -14,7 +14,7 @@
 //!    ring of three spring rows per direction (padded with zeros where a spring does not fit).
 //! 3. **Gather**: the force on each particle of row `r`, summed over its springs in the order
 //!    of its adjacency list: `+F` for a spring it starts, `−F` for one it ends (rows `r − 2 ..= r`).
-//! 4. **Kick and drift** row `r` with [`kernels::kick_drift`], into the next-state buffers.
+//! 4. **Kick and drift** row `r` as [`super::kernels::kick_drift`] does, into the next-state buffers.
 //!
 //! A block that starts at row `r₀ > 0` first computes the springs of rows `r₀ − 2` and
 //! `r₀ − 1` (its halo) from the old state, so each spring is computed once per block that needs
@@ -31,7 +31,7 @@
 //! for every other `s`. The result is the same bits as [`super::SimpleSemiImplicitEuler`],
 //! for any number of blocks and threads (`tests/perf_equivalence.rs`).
 
-use super::kernels::{self, Isa, SpringClass};
+use super::kernels::{Isa, SpringClass};
 use crate::forces;
 use crate::system::{System, Topology};
 use glam::DVec3;
@@ -186,16 +186,22 @@ pub struct BlockScratch {
     /// `[slot][direction][axis][MAX_COL_OFFSET + column]`, padded with zeros.
     springs: Vec<f64>,
     force: [Vec<f64>; 3],
+    /// A row of zeros: the spring row of an entry that lies outside the grid.
+    zeros: Vec<f64>,
 }
 
 impl BlockScratch {
     fn new(stencil: &GridStencil) -> Self {
         let w = stencil.width;
-        let row = || StateRow { x: [vec![0.0; w], vec![0.0; w], vec![0.0; w]], v: [vec![0.0; w], vec![0.0; w], vec![0.0; w]] };
+        let row = || StateRow {
+            x: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
+            v: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
+        };
         BlockScratch {
             state: [row(), row(), row()],
             springs: vec![0.0; RING * stencil.directions.len() * 3 * padded(w)],
             force: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
+            zeros: vec![0.0; w],
         }
     }
 }
@@ -245,7 +251,7 @@ pub fn step_block(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,avx512f")]
 unsafe fn step_block_avx2(
     stencil: &GridStencil,
     system: &System,
@@ -279,7 +285,16 @@ fn step_block_body(
         spring_rows(stencil, r, scratch);
         if r >= first_row {
             gather_row(stencil, r, scratch);
-            kick_drift_row(system, r, w, dt, &scratch.force, &mut next_x[(r - first_row) * w..][..w], &mut next_v[(r - first_row) * w..][..w]);
+            kick_drift_row(
+                system,
+                r,
+                w,
+                dt,
+                &scratch.state[r % RING],
+                &scratch.force,
+                &mut next_x[(r - first_row) * w..][..w],
+                &mut next_v[(r - first_row) * w..][..w],
+            );
         }
         if r + RING < h {
             load_row(system, r + RING, w, &mut scratch.state[r % RING]);
@@ -294,6 +309,8 @@ fn load_row(system: &System, r: usize, w: usize, row: &mut StateRow) {
     let (x, v) = (&ps.position[r * w..][..w], &ps.velocity[r * w..][..w]);
     let [rx, ry, rz] = &mut row.x;
     let [rvx, rvy, rvz] = &mut row.v;
+    let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
+    let (rvx, rvy, rvz) = (&mut rvx[..w], &mut rvy[..w], &mut rvz[..w]);
     for c in 0..w {
         (rx[c], ry[c], rz[c]) = (x[c].x, x[c].y, x[c].z);
         (rvx[c], rvy[c], rvz[c]) = (v[c].x, v[c].y, v[c].z);
@@ -337,7 +354,14 @@ fn spring_rows(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
 
 /// [`forces::spring_force`] of the springs `a[c] → b[c]` of one class, on `a`, per axis.
 #[inline(always)]
-fn spring_row(xa: [&[f64]; 3], va: [&[f64]; 3], xb: [&[f64]; 3], vb: [&[f64]; 3], class: SpringClass, f: [&mut [f64]; 3]) {
+fn spring_row(
+    xa: [&[f64]; 3],
+    va: [&[f64]; 3],
+    xb: [&[f64]; 3],
+    vb: [&[f64]; 3],
+    class: SpringClass,
+    f: [&mut [f64]; 3],
+) {
     let n = f[0].len();
     let [fx, fy, fz] = f;
     let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
@@ -361,49 +385,83 @@ fn spring_row(xa: [&[f64]; 3], va: [&[f64]; 3], xb: [&[f64]; 3], vb: [&[f64]; 3]
 }
 
 /// Stage 3: the spring force on every particle of row `r`, summed in the stencil's order.
+///
+/// Four entries per pass over the row, each as `f + s·g` with `s = ±1` (exact: `−1·g` is `−g`
+/// and `f + (−g)` is `f − g`); an entry whose spring row lies above the grid is a zero row.
 #[inline(always)]
 fn gather_row(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
     let w = stencil.width;
-    for f in &mut scratch.force {
+    const ZERO_ROW: usize = usize::MAX;
+    for (axis, f) in scratch.force.iter_mut().enumerate() {
+        let f = &mut f[..w];
         f.fill(0.0);
-    }
-    for e in &stencil.order {
-        let dir = stencil.directions[e.direction];
-        // The spring row that holds this entry's springs, and the column shift to them.
-        let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
-        let Some(row) = row else { continue };
-        for (axis, f) in scratch.force.iter_mut().enumerate() {
-            let start = spring_row_at(stencil, row % RING, e.direction, axis) + (MAX_COL_OFFSET as isize + shift) as usize;
-            let g = &scratch.springs[start..][..w];
-            let f = &mut f[..w];
-            if e.end {
-                for c in 0..w {
-                    f[c] -= g[c];
+        for group in stencil.order.chunks(GATHER_GROUP) {
+            let mut starts = [ZERO_ROW; GATHER_GROUP];
+            let mut signs = [1.0; GATHER_GROUP];
+            for (k, e) in group.iter().enumerate() {
+                let dir = stencil.directions[e.direction];
+                let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
+                if let Some(row) = row {
+                    starts[k] = spring_row_at(stencil, row % RING, e.direction, axis)
+                        + (MAX_COL_OFFSET as isize + shift) as usize;
+                    signs[k] = if e.end { -1.0 } else { 1.0 };
                 }
-            } else {
-                for c in 0..w {
-                    f[c] += g[c];
+            }
+            let springs = &scratch.springs;
+            let zeros = &scratch.zeros[..w];
+            let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
+            let g: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
+            for c in 0..w {
+                let mut sum = f[c];
+                for k in 0..GATHER_GROUP {
+                    sum += signs[k] * g[k][c];
                 }
+                f[c] = sum;
             }
         }
     }
 }
 
+/// Entries summed per pass of [`gather_row`].
+const GATHER_GROUP: usize = 12;
+
 /// Stage 4: semi-implicit Euler of row `r` from its spring forces, into the next state.
+///
+/// [`super::kernels::kick_drift`] per axis on the row's old state in `old` (so the loop vectorises);
+/// a pinned particle keeps its state.
 #[inline(always)]
-fn kick_drift_row(system: &System, r: usize, w: usize, dt: f64, force: &[Vec<f64>; 3], next_x: &mut [DVec3], next_v: &mut [DVec3]) {
+#[allow(clippy::too_many_arguments)]
+fn kick_drift_row(
+    system: &System,
+    r: usize,
+    w: usize,
+    dt: f64,
+    old: &StateRow,
+    force: &[Vec<f64>; 3],
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+) {
     let ps = &system.particles;
     let range = r * w..(r + 1) * w;
-    let (x, v) = (&ps.position[range.clone()], &ps.velocity[range.clone()]);
     let (mass, inv_mass, ext) = (&ps.mass[range.clone()], &ps.inv_mass[range.clone()], &ps.external_force[range]);
+    let g = system.gravity;
+    let (next_x, next_v) = (&mut next_x[..w], &mut next_v[..w]);
+    let [x0, y0, z0] = &old.x;
+    let [vx0, vy0, vz0] = &old.v;
+    let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
     let [fx, fy, fz] = force;
+    let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
     for c in 0..w {
-        let w_c = inv_mass[c];
-        (next_x[c], next_v[c]) = if w_c == 0.0 {
-            (x[c], v[c])
-        } else {
-            let f = DVec3::new(fx[c], fy[c], fz[c]);
-            kernels::kick_drift(x[c], v[c], f, mass[c], w_c, ext[c], system.gravity, dt)
-        };
+        let (m, inv) = (mass[c], inv_mass[c]);
+        let e = ext[c];
+        let kick = dt * inv;
+        let vx = vx0[c] + kick * ((fx[c] + m * g.x) + e.x);
+        let vy = vy0[c] + kick * ((fy[c] + m * g.y) + e.y);
+        let vz = vz0[c] + kick * ((fz[c] + m * g.z) + e.z);
+        let moved = DVec3::new(x0[c] + dt * vx, y0[c] + dt * vy, z0[c] + dt * vz);
+        let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+        let pinned = inv == 0.0;
+        next_x[c] = if pinned { old_x } else { moved };
+        next_v[c] = if pinned { old_v } else { DVec3::new(vx, vy, vz) };
     }
 }

@@ -574,15 +574,7 @@ mod tests {
             spring_pass(isa, 0, &mut f.x, &mut f.y, &mut f.z, &sys.springs, &layout.classes, x, v);
             for p in 0..sys.len() {
                 let r = sys.adjacency.range(p);
-                let a = gather_twice(
-                    isa,
-                    x[p],
-                    v[p],
-                    &layout.neighbours[r.clone()],
-                    x,
-                    v,
-                    &layout.classes.classes,
-                );
+                let a = gather_twice(isa, x[p], v[p], &layout.neighbours[r.clone()], x, v, &layout.classes.classes);
                 let b = gather_signed(&layout.signed_spring[r], &f);
                 assert_eq!(bits(a), bits(reference[p]), "{isa:?} per particle, particle {p}");
                 assert_eq!(bits(b), bits(reference[p]), "{isa:?} per spring, particle {p}");

@@ -284,7 +284,8 @@ impl SemiImplicitEuler {
     }
 
     fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
-        self.layout = StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
+        self.layout =
+            StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
         let (rows, count) = grid_stencil::blocks(stencil.height, rayon::current_num_threads());
         self.block_rows = rows;
         self.blocks = grid_stencil::scratch(&stencil, count);
