@@ -1,4 +1,4 @@
-//! Semi-implicit Euler on a structured grid, as a stencil over rows.
+//! Steppers on a structured grid, as a stencil over rows.
 //!
 //! A cloth built as a `width × height` grid has its springs on a few fixed offsets: structural
 //! `(0, 1)` and `(1, 0)`, shear `(1, 1)` and `(1, −1)`, bend `(0, 2)` and `(2, 0)` (row,
@@ -6,15 +6,21 @@
 //! list and the adjacency carry no information the offsets do not, and the step can run as a
 //! stencil: no indices are read, rows are contiguous, and every loop below vectorises.
 //!
+//! The engine here is shared by every method that sums per-spring vector terms per particle
+//! and then updates each particle on its own ([`RowMethod`]): the reference semi-implicit
+//! Euler (one term per spring, its force) and both learnt assemblies (two terms, the position
+//! and velocity increments; the averaged one has different terms at the two ends).
+//!
 //! # Stages of one step, per block of rows (blocks run in parallel)
 //!
-//! 1. **Load** the old state of a row into a ring of three structure-of-arrays rows
-//!    (a spring starting on row `r` reaches at most row `r + 2`).
-//! 2. **Springs**: the force of every spring starting on row `r`, one direction at a time, into a
-//!    ring of three spring rows per direction (padded with zeros where a spring does not fit).
-//! 3. **Gather**: the force on each particle of row `r`, summed over its springs in the order
-//!    of its adjacency list: `+F` for a spring it starts, `−F` for one it ends (rows `r − 2 ..= r`).
-//! 4. **Kick and drift** row `r` as [`super::kernels::kick_drift`] does, into the next-state buffers.
+//! 1. **Load** the state of a row into a ring of three structure-of-arrays rows
+//!    (a spring starting on row `r` reaches at most row `r + 2`), [`RowMethod::load_row`].
+//! 2. **Springs**: the terms of every spring starting on row `r`, one direction at a time, into
+//!    a ring of three spring rows per direction (padded with zeros where a spring does not
+//!    fit), [`RowMethod::spring_row`].
+//! 3. **Gather**: the sums of each particle of row `r` over its springs in the order of its
+//!    adjacency list: `+t` for a spring it starts, `−t` for one it ends (rows `r − 2 ..= r`).
+//! 4. **Update** row `r` from its sums, into the next-state buffers, [`RowMethod::update_row`].
 //!
 //! A block that starts at row `r₀ > 0` first computes the springs of rows `r₀ − 2` and
 //! `r₀ − 1` (its halo) from the old state, so each spring is computed once per block that needs
@@ -22,19 +28,20 @@
 //!
 //! # Why it gives the reference's bits
 //!
-//! Each spring force is [`forces::spring_force`] with the same operations in the same order.
-//! The force on a particle is `0 + t₁ + t₂ + …` over its adjacency entries in adjacency order,
-//! as in [`System::spring_forces_into`]: [`GridStencil::detect`] checks that every particle's
-//! entries follow one order of the offsets. A spring seen from its end is `−F` exactly (see
-//! [`super::kernels`]), and a term for a spring that does not exist is a padded `±0`, which
-//! leaves a sum unchanged: a sum that starts at `+0` is never `−0`, and `s + 0 = s − 0 = s`
-//! for every other `s`. The result is the same bits as [`super::SimpleSemiImplicitEuler`],
-//! for any number of blocks and threads (`tests/perf_equivalence.rs`).
+//! Each spring term is the simple path's formula with the same operations in the same order.
+//! A particle's sum is `0 + t₁ + t₂ + …` over its adjacency entries in adjacency order, as in
+//! [`System::spring_forces_into`] and the learnt simple steppers: [`GridStencil::detect`] checks
+//! that every particle's entries follow one order of the offsets. A term seen from the
+//! spring's end is `−t` exactly (see [`super::kernels`] and [`super::learnt_kernels`]), and a
+//! term for a spring that does not exist is a padded `±0`, which leaves a sum unchanged: a sum
+//! that starts at `+0` is never `−0`, and `s + 0 = s − 0 = s` for every other `s`. The result
+//! is the simple steppers' bits, for any number of blocks and threads
+//! (`tests/perf_equivalence.rs`, `tests/learnt_perf_equivalence.rs`).
 
 use super::kernels::{Isa, SpringClass};
-use crate::forces;
 use crate::system::{System, Topology};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Largest row offset of a stencil spring.
 pub const MAX_ROW_OFFSET: usize = 2;
@@ -172,37 +179,124 @@ impl GridStencil {
     }
 }
 
-/// Old state of one grid row, structure of arrays (positions and velocities, per axis).
+/// One grid row, structure of arrays: positions and velocities per axis.
 #[derive(Debug, Clone, Default)]
-struct StateRow {
-    x: [Vec<f64>; 3],
-    v: [Vec<f64>; 3],
+pub struct StateRow {
+    /// Positions, per axis, m.
+    pub x: [Vec<f64>; 3],
+    /// Velocities, per axis, m/s.
+    pub v: [Vec<f64>; 3],
 }
 
-/// Scratch of one block of rows: the state ring, the spring ring and one force row.
+impl StateRow {
+    fn new(width: usize) -> Self {
+        let axes = || [vec![0.0; width], vec![0.0; width], vec![0.0; width]];
+        StateRow { x: axes(), v: axes() }
+    }
+
+    /// Copies row `r` of `system`'s state in.
+    #[inline(always)]
+    pub fn load(&mut self, system: &System, r: usize, w: usize) {
+        let ps = &system.particles;
+        let (x, v) = (&ps.position[r * w..][..w], &ps.velocity[r * w..][..w]);
+        let [rx, ry, rz] = &mut self.x;
+        let [rvx, rvy, rvz] = &mut self.v;
+        let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
+        let (rvx, rvy, rvz) = (&mut rvx[..w], &mut rvy[..w], &mut rvz[..w]);
+        for c in 0..w {
+            (rx[c], ry[c], rz[c]) = (x[c].x, x[c].y, x[c].z);
+            (rvx[c], rvy[c], rvz[c]) = (v[c].x, v[c].y, v[c].z);
+        }
+    }
+
+    /// Columns `cols` of the row, per axis: `([x; 3], [v; 3])`.
+    #[inline(always)]
+    #[must_use]
+    pub fn columns(&self, cols: std::ops::Range<usize>) -> ([&[f64]; 3], [&[f64]; 3]) {
+        let [x, y, z] = &self.x;
+        let [vx, vy, vz] = &self.v;
+        let c = cols;
+        ([&x[c.clone()], &y[c.clone()], &z[c.clone()]], [&vx[c.clone()], &vy[c.clone()], &vz[c]])
+    }
+}
+
+/// A stepping method the stencil engine can run: per-spring vector terms, summed per
+/// particle, then a per-particle update. Every method must reproduce its simple path's
+/// operations (see the module docs).
+pub trait RowMethod: Sync {
+    /// Vector terms each spring writes (each one three rows, x, y and z).
+    fn channels(&self) -> usize;
+    /// The first channel a spring's end sums (with a minus sign); a particle at the spring's
+    /// start sums channels `0..sums()` (with a plus sign). 0 when the end's terms are the
+    /// negated start's.
+    fn end_channel(&self) -> usize;
+    /// Vector sums per particle.
+    fn sums(&self) -> usize;
+
+    /// Stage 1: row `r` of `system` into `row` (default: a copy of the state).
+    #[inline(always)]
+    fn load_row(&self, system: &System, _dt: f64, r: usize, w: usize, row: &mut StateRow) {
+        row.load(system, r, w);
+    }
+
+    /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
+    /// `channels() × 3` rows, channel-major then axis, each as long as `a`.
+    fn spring_row(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+    );
+
+    /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::load_row`]
+    /// left it) and its sums (`sums() × 3` rows, sum-major then axis).
+    #[allow(clippy::too_many_arguments)]
+    fn update_row(
+        &self,
+        system: &System,
+        dt: f64,
+        r: usize,
+        row: &StateRow,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    );
+}
+
+/// Most vector terms a spring may write.
+pub const MAX_CHANNELS: usize = 4;
+
+/// Scratch of one block of rows: the state ring, the spring ring and one row of sums.
 #[derive(Debug, Clone, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
-    /// `[slot][direction][axis][MAX_COL_OFFSET + column]`, padded with zeros.
+    /// `[slot][direction][channel][axis][MAX_COL_OFFSET + column]`, padded with zeros.
     springs: Vec<f64>,
-    force: [Vec<f64>; 3],
+    /// `[sum][axis][column]`.
+    sums: Vec<Vec<f64>>,
     /// A row of zeros: the spring row of an entry that lies outside the grid.
     zeros: Vec<f64>,
+    channels: usize,
 }
 
 impl BlockScratch {
-    fn new(stencil: &GridStencil) -> Self {
+    fn new(stencil: &GridStencil, channels: usize, sums: usize) -> Self {
         let w = stencil.width;
-        let row = || StateRow {
-            x: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
-            v: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
-        };
         BlockScratch {
-            state: [row(), row(), row()],
-            springs: vec![0.0; RING * stencil.directions.len() * 3 * padded(w)],
-            force: [vec![0.0; w], vec![0.0; w], vec![0.0; w]],
+            state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
+            springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w)],
+            sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
+            channels,
         }
+    }
+
+    /// Offset of a padded spring row.
+    fn at(&self, stencil: &GridStencil, slot: usize, direction: usize, row: usize) -> usize {
+        ((slot * stencil.directions.len() + direction) * self.channels * 3 + row) * padded(stencil.width)
     }
 }
 
@@ -211,9 +305,70 @@ fn padded(width: usize) -> usize {
     width + 2 * MAX_COL_OFFSET
 }
 
-/// Offset of a padded spring row in [`BlockScratch::springs`].
-fn spring_row_at(stencil: &GridStencil, slot: usize, direction: usize, axis: usize) -> usize {
-    ((slot * stencil.directions.len() + direction) * 3 + axis) * padded(stencil.width)
+/// A grid stencil with everything a stepper needs to run it: the row blocks, their scratch
+/// and the next-state buffers. Owned by a stepper; `step` does not allocate.
+#[derive(Debug, Clone, Default)]
+pub struct StencilRunner {
+    stencil: GridStencil,
+    springs: usize,
+    block_rows: usize,
+    blocks: Vec<BlockScratch>,
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
+}
+
+impl StencilRunner {
+    /// Prepares `stencil` (of `system`) for `method`'s channel counts, in blocks for the
+    /// current rayon pool.
+    #[must_use]
+    pub fn new(system: &System, stencil: GridStencil, channels: usize, sums: usize) -> Self {
+        assert!(channels <= MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
+        let (rows, count) = blocks(stencil.height, rayon::current_num_threads());
+        StencilRunner {
+            blocks: vec![BlockScratch::new(&stencil, channels, sums); count],
+            block_rows: rows,
+            springs: system.springs.len(),
+            next_position: vec![DVec3::ZERO; system.len()],
+            next_velocity: vec![DVec3::ZERO; system.len()],
+            stencil,
+        }
+    }
+
+    /// The stencil.
+    #[must_use]
+    pub fn stencil(&self) -> &GridStencil {
+        &self.stencil
+    }
+
+    /// True if this runner was prepared for a system of this shape.
+    #[must_use]
+    pub fn fits(&self, system: &System) -> bool {
+        self.stencil.width * self.stencil.height == system.len()
+            && self.springs == system.springs.len()
+            && self.next_position.len() == system.len()
+    }
+
+    /// One step of `method`: every block in parallel into the next-state buffers, which are
+    /// then swapped in.
+    pub fn step<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64) {
+        let stencil = &self.stencil;
+        let sys = &*system;
+        let rows = self.block_rows;
+        if self.blocks.len() == 1 {
+            let (x, v) = (&mut self.next_position, &mut self.next_velocity);
+            step_block(isa, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
+        } else {
+            let chunk = rows * stencil.width;
+            self.next_position
+                .par_chunks_mut(chunk)
+                .zip(self.next_velocity.par_chunks_mut(chunk))
+                .zip(self.blocks.par_iter_mut())
+                .enumerate()
+                .for_each(|(b, ((x, v), scratch))| step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch));
+        }
+        std::mem::swap(&mut system.particles.position, &mut self.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+    }
 }
 
 /// The blocks of rows of a `height`-row grid for `threads` threads: `(rows per block, count)`.
@@ -223,18 +378,13 @@ pub fn blocks(height: usize, threads: usize) -> (usize, usize) {
     (rows, height.div_ceil(rows).max(1))
 }
 
-/// Scratch for the blocks of a step, one per block.
-#[must_use]
-pub fn scratch(stencil: &GridStencil, block_count: usize) -> Vec<BlockScratch> {
-    vec![BlockScratch::new(stencil); block_count]
-}
-
-/// Steps rows `first_row..first_row + rows` of `system` by `dt` into `next_x` and `next_v`
-/// (that many rows of the next state). Reads only the old state of `system`.
+/// Steps rows `first_row..first_row + next_x.len() / width` of `system` by `dt` with
+/// `method`, into `next_x` and `next_v`. Reads only the old state of `system`.
 #[allow(clippy::too_many_arguments)]
-pub fn step_block(
+fn step_block<K: RowMethod>(
     isa: Isa,
     stencil: &GridStencil,
+    method: &K,
     system: &System,
     dt: f64,
     first_row: usize,
@@ -245,15 +395,17 @@ pub fn step_block(
     match isa {
         #[cfg(target_arch = "x86_64")]
         // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        Isa::Avx2 => unsafe { step_block_avx2(stencil, system, dt, first_row, next_x, next_v, scratch) },
-        _ => step_block_body(stencil, system, dt, first_row, next_x, next_v, scratch),
+        Isa::Avx2 => unsafe { step_block_avx2(stencil, method, system, dt, first_row, next_x, next_v, scratch) },
+        _ => step_block_body(stencil, method, system, dt, first_row, next_x, next_v, scratch),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f")]
-unsafe fn step_block_avx2(
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn step_block_avx2<K: RowMethod>(
     stencil: &GridStencil,
+    method: &K,
     system: &System,
     dt: f64,
     first_row: usize,
@@ -261,13 +413,15 @@ unsafe fn step_block_avx2(
     next_v: &mut [DVec3],
     scratch: &mut BlockScratch,
 ) {
-    step_block_body(stencil, system, dt, first_row, next_x, next_v, scratch);
+    step_block_body(stencil, method, system, dt, first_row, next_x, next_v, scratch);
 }
 
 /// The stages of one block, in order (see the module docs).
 #[inline(always)]
-fn step_block_body(
+#[allow(clippy::too_many_arguments)]
+fn step_block_body<K: RowMethod>(
     stencil: &GridStencil,
+    method: &K,
     system: &System,
     dt: f64,
     first_row: usize,
@@ -279,189 +433,94 @@ fn step_block_body(
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     for r in halo..(halo + RING).min(h) {
-        load_row(system, r, w, &mut scratch.state[r % RING]);
+        method.load_row(system, dt, r, w, &mut scratch.state[r % RING]);
     }
     for r in halo..end_row {
-        spring_rows(stencil, r, scratch);
+        spring_rows(stencil, method, r, scratch);
         if r >= first_row {
-            gather_row(stencil, r, scratch);
-            kick_drift_row(
-                system,
-                r,
-                w,
-                dt,
-                &scratch.state[r % RING],
-                &scratch.force,
-                &mut next_x[(r - first_row) * w..][..w],
-                &mut next_v[(r - first_row) * w..][..w],
-            );
+            gather_row(stencil, method, r, scratch);
+            let row = (r - first_row) * w;
+            let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
+            method.update_row(system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
         }
         if r + RING < h {
-            load_row(system, r + RING, w, &mut scratch.state[r % RING]);
+            method.load_row(system, dt, r + RING, w, &mut scratch.state[r % RING]);
         }
     }
 }
 
-/// Stage 1: the old state of row `r` into `row`.
+/// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
+/// direction whose springs from row `r` would leave the grid).
 #[inline(always)]
-fn load_row(system: &System, r: usize, w: usize, row: &mut StateRow) {
-    let ps = &system.particles;
-    let (x, v) = (&ps.position[r * w..][..w], &ps.velocity[r * w..][..w]);
-    let [rx, ry, rz] = &mut row.x;
-    let [rvx, rvy, rvz] = &mut row.v;
-    let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
-    let (rvx, rvy, rvz) = (&mut rvx[..w], &mut rvy[..w], &mut rvz[..w]);
-    for c in 0..w {
-        (rx[c], ry[c], rz[c]) = (x[c].x, x[c].y, x[c].z);
-        (rvx[c], rvy[c], rvz[c]) = (v[c].x, v[c].y, v[c].z);
-    }
-}
-
-/// Stage 2: the forces of the springs starting on row `r`, on their start, into the spring
-/// ring (zeros for a direction whose springs from row `r` would leave the grid).
-#[inline(always)]
-fn spring_rows(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
+fn spring_rows<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch) {
     let (w, h) = (stencil.width, stencil.height);
     let slot = r % RING;
+    let rows = scratch.channels * 3;
     for (d, dir) in stencil.directions.iter().enumerate() {
         let cols = dir.columns(w);
         let n = cols.len();
-        let at = |axis| spring_row_at(stencil, slot, d, axis) + MAX_COL_OFFSET + cols.start;
-        let (ax, ay, az) = (at(0), at(1), at(2));
-        // Split the three axis rows out of the ring (they are disjoint and in this order).
-        let (head, rest) = scratch.springs.split_at_mut(ay);
-        let (mid, tail) = rest.split_at_mut(az - ay);
-        let (fx, fy, fz) = (&mut head[ax..][..n], &mut mid[..n], &mut tail[..n]);
+        let start = scratch.at(stencil, slot, d, 0);
+        let region = &mut scratch.springs[start..start + rows * padded(w)];
+        let mut out: [&mut [f64]; MAX_CHANNELS * 3] = Default::default();
+        for (k, row) in region.chunks_exact_mut(padded(w)).enumerate() {
+            out[k] = &mut row[MAX_COL_OFFSET + cols.start..][..n];
+        }
+        let out = &mut out[..rows];
         if r + dir.dr >= h {
-            fx.fill(0.0);
-            fy.fill(0.0);
-            fz.fill(0.0);
+            for row in out.iter_mut() {
+                row.fill(0.0);
+            }
             continue;
         }
-        let a = &scratch.state[slot];
-        let b = &scratch.state[(r + dir.dr) % RING];
-        let bc = (cols.start as isize + dir.dc) as usize;
-        spring_row(
-            [&a.x[0][cols.clone()], &a.x[1][cols.clone()], &a.x[2][cols.clone()]],
-            [&a.v[0][cols.clone()], &a.v[1][cols.clone()], &a.v[2][cols.clone()]],
-            [&b.x[0][bc..bc + n], &b.x[1][bc..bc + n], &b.x[2][bc..bc + n]],
-            [&b.v[0][bc..bc + n], &b.v[1][bc..bc + n], &b.v[2][bc..bc + n]],
-            dir.class,
-            [fx, fy, fz],
-        );
+        let b_first = (cols.start as isize + dir.dc) as usize;
+        let (a, b) = (&scratch.state[slot], &scratch.state[(r + dir.dr) % RING]);
+        method.spring_row(d, a, b, cols, b_first, out);
     }
 }
 
-/// [`forces::spring_force`] of the springs `a[c] → b[c]` of one class, on `a`, per axis.
-#[inline(always)]
-fn spring_row(
-    xa: [&[f64]; 3],
-    va: [&[f64]; 3],
-    xb: [&[f64]; 3],
-    vb: [&[f64]; 3],
-    class: SpringClass,
-    f: [&mut [f64]; 3],
-) {
-    let n = f[0].len();
-    let [fx, fy, fz] = f;
-    let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
-    let (xax, xay, xaz) = (&xa[0][..n], &xa[1][..n], &xa[2][..n]);
-    let (xbx, xby, xbz) = (&xb[0][..n], &xb[1][..n], &xb[2][..n]);
-    let (vax, vay, vaz) = (&va[0][..n], &va[1][..n], &va[2][..n]);
-    let (vbx, vby, vbz) = (&vb[0][..n], &vb[1][..n], &vb[2][..n]);
-    let SpringClass { rest_length, stiffness, damping } = class;
-    for c in 0..n {
-        let f = forces::spring_force(
-            DVec3::new(xax[c], xay[c], xaz[c]),
-            DVec3::new(xbx[c], xby[c], xbz[c]),
-            DVec3::new(vax[c], vay[c], vaz[c]),
-            DVec3::new(vbx[c], vby[c], vbz[c]),
-            rest_length,
-            stiffness,
-            damping,
-        );
-        (fx[c], fy[c], fz[c]) = (f.x, f.y, f.z);
-    }
-}
-
-/// Stage 3: the spring force on every particle of row `r`, summed in the stencil's order.
+/// Stage 3: the sums of every particle of row `r`, in the stencil's order.
 ///
-/// Four entries per pass over the row, each as `f + s·g` with `s = ±1` (exact: `−1·g` is `−g`
-/// and `f + (−g)` is `f − g`); an entry whose spring row lies above the grid is a zero row.
+/// [`GATHER_GROUP`] entries per pass over the row, each as `s + σ·t` with `σ = ±1` (exact:
+/// `−1·t` is `−t` and `s + (−t)` is `s − t`); an entry whose spring row lies above the grid is a
+/// zero row.
 #[inline(always)]
-fn gather_row(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
+fn gather_row<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch) {
     let w = stencil.width;
     const ZERO_ROW: usize = usize::MAX;
-    for (axis, f) in scratch.force.iter_mut().enumerate() {
-        let f = &mut f[..w];
-        f.fill(0.0);
+    let end_channel = method.end_channel();
+    for (k_sum, sum) in scratch.sums.iter_mut().enumerate() {
+        let sum = &mut sum[..w];
+        sum.fill(0.0);
+        let (term, axis) = (k_sum / 3, k_sum % 3);
         for group in stencil.order.chunks(GATHER_GROUP) {
             let mut starts = [ZERO_ROW; GATHER_GROUP];
             let mut signs = [1.0; GATHER_GROUP];
             for (k, e) in group.iter().enumerate() {
                 let dir = stencil.directions[e.direction];
-                let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
+                let (row, shift, channel) =
+                    if e.end { (r.checked_sub(dir.dr), -dir.dc, end_channel + term) } else { (Some(r), 0, term) };
                 if let Some(row) = row {
-                    starts[k] = spring_row_at(stencil, row % RING, e.direction, axis)
-                        + (MAX_COL_OFFSET as isize + shift) as usize;
+                    let at = ((row % RING * stencil.directions.len() + e.direction) * scratch.channels * 3
+                        + channel * 3
+                        + axis)
+                        * padded(w);
+                    starts[k] = at + (MAX_COL_OFFSET as isize + shift) as usize;
                     signs[k] = if e.end { -1.0 } else { 1.0 };
                 }
             }
-            let springs = &scratch.springs;
-            let zeros = &scratch.zeros[..w];
+            let (springs, zeros) = (&scratch.springs, &scratch.zeros[..w]);
             let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
-            let g: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
+            let t: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
             for c in 0..w {
-                let mut sum = f[c];
+                let mut s = sum[c];
                 for k in 0..GATHER_GROUP {
-                    sum += signs[k] * g[k][c];
+                    s += signs[k] * t[k][c];
                 }
-                f[c] = sum;
+                sum[c] = s;
             }
         }
     }
 }
 
 /// Entries summed per pass of [`gather_row`].
-const GATHER_GROUP: usize = 12;
-
-/// Stage 4: semi-implicit Euler of row `r` from its spring forces, into the next state.
-///
-/// [`super::kernels::kick_drift`] per axis on the row's old state in `old` (so the loop vectorises);
-/// a pinned particle keeps its state.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn kick_drift_row(
-    system: &System,
-    r: usize,
-    w: usize,
-    dt: f64,
-    old: &StateRow,
-    force: &[Vec<f64>; 3],
-    next_x: &mut [DVec3],
-    next_v: &mut [DVec3],
-) {
-    let ps = &system.particles;
-    let range = r * w..(r + 1) * w;
-    let (mass, inv_mass, ext) = (&ps.mass[range.clone()], &ps.inv_mass[range.clone()], &ps.external_force[range]);
-    let g = system.gravity;
-    let (next_x, next_v) = (&mut next_x[..w], &mut next_v[..w]);
-    let [x0, y0, z0] = &old.x;
-    let [vx0, vy0, vz0] = &old.v;
-    let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
-    let [fx, fy, fz] = force;
-    let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
-    for c in 0..w {
-        let (m, inv) = (mass[c], inv_mass[c]);
-        let e = ext[c];
-        let kick = dt * inv;
-        let vx = vx0[c] + kick * ((fx[c] + m * g.x) + e.x);
-        let vy = vy0[c] + kick * ((fy[c] + m * g.y) + e.y);
-        let vz = vz0[c] + kick * ((fz[c] + m * g.z) + e.z);
-        let moved = DVec3::new(x0[c] + dt * vx, y0[c] + dt * vy, z0[c] + dt * vz);
-        let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
-        let pinned = inv == 0.0;
-        next_x[c] = if pinned { old_x } else { moved };
-        next_v[c] = if pinned { old_v } else { DVec3::new(vx, vy, vz) };
-    }
-}
+const GATHER_GROUP: usize = 6;

@@ -24,7 +24,7 @@
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
 
-use super::grid_stencil::{self, BlockScratch, GridStencil};
+use super::grid_stencil::{GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::Stepper;
 use crate::error::{Error, Result};
@@ -102,10 +102,7 @@ pub struct SemiImplicitEuler {
     spring_force: SpringForces,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
-    stencil: Option<GridStencil>,
-    block_rows: usize,
-    blocks: Vec<BlockScratch>,
-    stencil_springs: usize,
+    stencil: Option<(StencilRunner, SpringForceRows)>,
 }
 
 impl SemiImplicitEuler {
@@ -158,27 +155,9 @@ impl SemiImplicitEuler {
     }
 
     fn step_stencil(&mut self, system: &mut System, dt: f64) {
-        let stencil = self.stencil.as_ref().expect("prepared for a stencil");
         let isa = self.layout.isa;
-        let chunk = self.block_rows * stencil.width;
-        let sys = &*system;
-        if self.blocks.len() == 1 {
-            let (x, v) = (&mut self.next_position, &mut self.next_velocity);
-            grid_stencil::step_block(isa, stencil, sys, dt, 0, x, v, &mut self.blocks[0]);
-        } else {
-            use rayon::prelude::*;
-            let rows = self.block_rows;
-            self.next_position
-                .par_chunks_mut(chunk)
-                .zip(self.next_velocity.par_chunks_mut(chunk))
-                .zip(self.blocks.par_iter_mut())
-                .enumerate()
-                .for_each(|(b, ((x, v), scratch))| {
-                    grid_stencil::step_block(isa, stencil, sys, dt, b * rows, x, v, scratch);
-                });
-        }
-        std::mem::swap(&mut system.particles.position, &mut self.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+        let (runner, method) = self.stencil.as_mut().expect("prepared for a stencil");
+        runner.step(isa, &*method, system, dt);
     }
 
     fn step_per_particle(&mut self, system: &mut System, dt: f64) {
@@ -233,11 +212,7 @@ impl SemiImplicitEuler {
     /// True if the layout and buffers were built for a system of this shape.
     fn fits(&self, system: &System) -> bool {
         let buffers = match self.chosen {
-            Some(Strategy::Stencil) => {
-                return self.next_position.len() == system.len()
-                    && self.stencil.as_ref().is_some_and(|s| s.width * s.height == system.len())
-                    && self.stencil_springs == system.springs.len();
-            }
+            Some(Strategy::Stencil) => return self.stencil.as_ref().is_some_and(|(r, _)| r.fits(system)),
             Some(Strategy::PerSpring) => self.spring_force.len() == system.springs.len(),
             Some(_) => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
             None => false,
@@ -249,7 +224,6 @@ impl SemiImplicitEuler {
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
         self.stencil = None;
-        self.blocks.clear();
         if matches!(self.strategy, Strategy::Auto | Strategy::Stencil) {
             match GridStencil::detect(system) {
                 Ok(stencil) => return self.prepare_stencil(system, stencil),
@@ -286,17 +260,101 @@ impl SemiImplicitEuler {
     fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
         self.layout =
             StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
-        let (rows, count) = grid_stencil::blocks(stencil.height, rayon::current_num_threads());
-        self.block_rows = rows;
-        self.blocks = grid_stencil::scratch(&stencil, count);
-        self.stencil = Some(stencil);
-        self.stencil_springs = system.springs.len();
+        let method = SpringForceRows { classes: stencil.directions.iter().map(|d| d.class).collect() };
+        self.stencil = Some((StencilRunner::new(system, stencil, 1, 1), method));
         self.chosen = Some(Strategy::Stencil);
         self.spring_force.resize(0);
-        for buffer in [&mut self.next_position, &mut self.next_velocity] {
-            buffer.clear();
-            buffer.resize(system.len(), DVec3::ZERO);
-        }
+        self.next_position = Vec::new();
+        self.next_velocity = Vec::new();
         Ok(())
+    }
+}
+
+/// The reference as a [`RowMethod`]: one term per spring, its force
+/// ([`crate::forces::spring_force`]), and the kick and drift of [`kernels::kick_drift`].
+#[derive(Debug, Clone, Default)]
+pub struct SpringForceRows {
+    /// The spring class of each stencil direction.
+    classes: Vec<kernels::SpringClass>,
+}
+
+impl RowMethod for SpringForceRows {
+    fn channels(&self) -> usize {
+        1
+    }
+
+    fn end_channel(&self) -> usize {
+        0
+    }
+
+    fn sums(&self) -> usize {
+        1
+    }
+
+    #[inline(always)]
+    fn spring_row(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+    ) {
+        let n = a_cols.len();
+        let ([xax, xay, xaz], [vax, vay, vaz]) = a.columns(a_cols);
+        let ([xbx, xby, xbz], [vbx, vby, vbz]) = b.columns(b_first..b_first + n);
+        let [fx, fy, fz] = out else { unreachable!("one channel") };
+        let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
+        let kernels::SpringClass { rest_length, stiffness, damping } = self.classes[direction];
+        for c in 0..n {
+            let f = crate::forces::spring_force(
+                DVec3::new(xax[c], xay[c], xaz[c]),
+                DVec3::new(xbx[c], xby[c], xbz[c]),
+                DVec3::new(vax[c], vay[c], vaz[c]),
+                DVec3::new(vbx[c], vby[c], vbz[c]),
+                rest_length,
+                stiffness,
+                damping,
+            );
+            (fx[c], fy[c], fz[c]) = (f.x, f.y, f.z);
+        }
+    }
+
+    /// [`kernels::kick_drift`] per axis on the row's old state (so the loop vectorises); a
+    /// pinned particle keeps its state.
+    #[inline(always)]
+    fn update_row(
+        &self,
+        system: &System,
+        dt: f64,
+        r: usize,
+        row: &StateRow,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let ps = &system.particles;
+        let range = r * w..(r + 1) * w;
+        let (mass, inv_mass, ext) = (&ps.mass[range.clone()], &ps.inv_mass[range.clone()], &ps.external_force[range]);
+        let g = system.gravity;
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let [fx, fy, fz] = sums else { unreachable!("one sum") };
+        let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
+        for c in 0..w {
+            let (m, inv) = (mass[c], inv_mass[c]);
+            let e = ext[c];
+            let kick = dt * inv;
+            let vx = vx0[c] + kick * ((fx[c] + m * g.x) + e.x);
+            let vy = vy0[c] + kick * ((fy[c] + m * g.y) + e.y);
+            let vz = vz0[c] + kick * ((fz[c] + m * g.z) + e.z);
+            let moved = DVec3::new(x0[c] + dt * vx, y0[c] + dt * vy, z0[c] + dt * vz);
+            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let pinned = inv == 0.0;
+            next_x[c] = if pinned { old_x } else { moved };
+            next_v[c] = if pinned { old_v } else { DVec3::new(vx, vy, vz) };
+        }
     }
 }
