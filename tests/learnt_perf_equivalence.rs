@@ -59,6 +59,8 @@ fn superposed_variants<M: SpringModel + Clone>(m: &M) -> Vec<(&'static str, Lear
     let s = |st| LearntSuperposed::with_strategy(m.clone(), st);
     vec![
         ("auto", LearntSuperposed::new(m.clone())),
+        ("stencil", s(Strategy::Stencil)),
+        ("stencil plain", s(Strategy::Stencil).plain_kernels()),
         ("per-spring", s(Strategy::PerSpring)),
         ("per-particle", s(Strategy::PerParticle)),
         ("per-spring plain", s(Strategy::PerSpring).plain_kernels()),
@@ -70,11 +72,18 @@ fn averaged_variants<M: SpringModel + Clone>(m: &M) -> Vec<(&'static str, Learnt
     let s = |st| LearntAveraged::with_strategy(m.clone(), st);
     vec![
         ("auto", LearntAveraged::new(m.clone())),
+        ("stencil", s(Strategy::Stencil)),
+        ("stencil plain", s(Strategy::Stencil).plain_kernels()),
         ("per-spring", s(Strategy::PerSpring)),
         ("per-particle", s(Strategy::PerParticle)),
         ("per-spring plain", s(Strategy::PerSpring).plain_kernels()),
         ("per-particle plain", s(Strategy::PerParticle).plain_kernels()),
     ]
+}
+
+/// The stencil variants run only on the grid scenes (the rope has no stencil).
+fn grid_only(scene: &str, variant: &str) -> bool {
+    scene != "rope-10" || !variant.starts_with("stencil")
 }
 
 const SCENES: [&str; 4] = ["paper-cloth-25", "warp-cloth-32", "rope-10", "cloth-37x23"];
@@ -86,12 +95,12 @@ fn fast_superposed_equals_simple_bit_for_bit() {
         let m = model(&sys, dt);
         let reference = run(SimpleLearntSuperposed::new(m), sys.clone(), dt, 40, 1);
         assert_ne!(bits(&reference.particles.position), bits(&sys.particles.position), "{name}: nothing moved");
-        for (what, stepper) in superposed_variants(&m) {
+        for (what, stepper) in superposed_variants(&m).into_iter().filter(|v| grid_only(name, v.0)) {
             assert_same(&run(stepper, sys.clone(), dt, 40, 1), &reference, &format!("{name} superposed {what}"));
         }
         let cubic = Cubic(m);
         let reference = run(SimpleLearntSuperposed::new(cubic), sys.clone(), dt, 40, 1);
-        for (what, stepper) in superposed_variants(&cubic) {
+        for (what, stepper) in superposed_variants(&cubic).into_iter().filter(|v| grid_only(name, v.0)) {
             assert_same(&run(stepper, sys.clone(), dt, 40, 1), &reference, &format!("{name} superposed cubic {what}"));
         }
     }
@@ -104,12 +113,12 @@ fn fast_averaged_equals_simple_bit_for_bit() {
         let m = model(&sys, dt);
         let reference = run(SimpleLearntAveraged::new(m), sys.clone(), dt, 40, 1);
         assert_ne!(bits(&reference.particles.position), bits(&sys.particles.position), "{name}: nothing moved");
-        for (what, stepper) in averaged_variants(&m) {
+        for (what, stepper) in averaged_variants(&m).into_iter().filter(|v| grid_only(name, v.0)) {
             assert_same(&run(stepper, sys.clone(), dt, 40, 1), &reference, &format!("{name} averaged {what}"));
         }
         let cubic = Cubic(m);
         let reference = run(SimpleLearntAveraged::new(cubic), sys.clone(), dt, 40, 1);
-        for (what, stepper) in averaged_variants(&cubic) {
+        for (what, stepper) in averaged_variants(&cubic).into_iter().filter(|v| grid_only(name, v.0)) {
             assert_same(&run(stepper, sys.clone(), dt, 40, 1), &reference, &format!("{name} averaged cubic {what}"));
         }
     }

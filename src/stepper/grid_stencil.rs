@@ -266,6 +266,53 @@ pub trait RowMethod: Sync {
     );
 }
 
+/// Columns per chunk of [`spring_terms`]: two AVX-512 or four AVX2 registers.
+const CHUNK: usize = 8;
+
+/// Stage 2 for any method: `term(x_a, x_b, v_a, v_b)` of every spring `a[c] → b[b_first + c]`
+/// (`c` in `a_cols`), component `k` into `out[k]`.
+///
+/// The columns run in chunks of [`CHUNK`] through fixed-size arrays, so the compiler knows
+/// that nothing aliases and vectorises the chunk whatever the number of terms; the last
+/// columns run one by one. Both evaluate `term`, so they give the same bits.
+#[inline(always)]
+pub fn spring_terms<const K: usize>(
+    a: &StateRow,
+    b: &StateRow,
+    a_cols: std::ops::Range<usize>,
+    b_first: usize,
+    out: &mut [&mut [f64]],
+    term: impl Fn(DVec3, DVec3, DVec3, DVec3) -> [f64; K],
+) {
+    let n = a_cols.len();
+    let (xa, va) = a.columns(a_cols);
+    let (xb, vb) = b.columns(b_first..b_first + n);
+    let full = n - n % CHUNK;
+    let lanes = |s: &[f64], c0: usize| -> [f64; CHUNK] { s[c0..c0 + CHUNK].try_into().expect("a full chunk") };
+    for c0 in (0..full).step_by(CHUNK) {
+        let (xa, va) = (xa.map(|s| lanes(s, c0)), va.map(|s| lanes(s, c0)));
+        let (xb, vb) = (xb.map(|s| lanes(s, c0)), vb.map(|s| lanes(s, c0)));
+        let mut terms = [[0.0; CHUNK]; K];
+        for l in 0..CHUNK {
+            let at = |s: &[[f64; CHUNK]; 3]| DVec3::new(s[0][l], s[1][l], s[2][l]);
+            let t = term(at(&xa), at(&xb), at(&va), at(&vb));
+            for k in 0..K {
+                terms[k][l] = t[k];
+            }
+        }
+        for k in 0..K {
+            out[k][c0..c0 + CHUNK].copy_from_slice(&terms[k]);
+        }
+    }
+    for c in full..n {
+        let at = |s: [&[f64]; 3]| DVec3::new(s[0][c], s[1][c], s[2][c]);
+        let t = term(at(xa), at(xb), at(va), at(vb));
+        for k in 0..K {
+            out[k][c] = t[k];
+        }
+    }
+}
+
 /// Most vector terms a spring may write.
 pub const MAX_CHANNELS: usize = 4;
 
@@ -368,6 +415,27 @@ impl StencilRunner {
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
         std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+    }
+}
+
+/// The stencil runner a stepper with `strategy` should use for `system`: `Some` where
+/// [`Strategy::Auto`](super::Strategy::Auto) or [`Strategy::Stencil`](super::Strategy::Stencil)
+/// finds a stencil, `None` where another method should run, an error where the stencil was
+/// asked for and the system has none.
+pub fn runner_for(
+    system: &System,
+    strategy: super::Strategy,
+    channels: usize,
+    sums: usize,
+) -> crate::error::Result<Option<StencilRunner>> {
+    use super::Strategy;
+    if !matches!(strategy, Strategy::Auto | Strategy::Stencil) {
+        return Ok(None);
+    }
+    match GridStencil::detect(system) {
+        Ok(stencil) => Ok(Some(StencilRunner::new(system, stencil, channels, sums))),
+        Err(why) if strategy == Strategy::Stencil => Err(crate::error::Error::invalid("strategy", "stencil", why)),
+        Err(_) => Ok(None),
     }
 }
 

@@ -42,9 +42,10 @@
 //! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::grid_stencil::{self, RowMethod, StateRow, StencilRunner};
+use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, AveragedBlock, LearntLayout};
+use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
 use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
@@ -67,6 +68,18 @@ pub struct LearntAveraged<M> {
     terms: Vec<AveragedBlock>,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
+    /// The grid stencil, when it runs.
+    stencil: Option<AveragedStencil>,
+}
+
+/// What the stencil form of the averaged assembly reads besides the state.
+#[derive(Debug, Clone)]
+struct AveragedStencil {
+    runner: StencilRunner,
+    /// The frame of each stencil direction.
+    frames: Vec<ClassFrame>,
+    /// `1/n` of every particle's valence `n` (0 where `n = 0`), as [`average`] computes it.
+    inv_valence: Vec<f64>,
 }
 
 impl<M: SpringModel> LearntAveraged<M> {
@@ -87,6 +100,7 @@ impl<M: SpringModel> LearntAveraged<M> {
             terms: Vec::new(),
             next_position: Vec::new(),
             next_velocity: Vec::new(),
+            stencil: None,
         }
     }
 
@@ -101,10 +115,27 @@ impl<M: SpringModel> LearntAveraged<M> {
     /// The strategy `prepare` settled on (`None` before the first `prepare`).
     #[must_use]
     pub fn chosen_strategy(&self) -> Option<Strategy> {
+        if self.stencil.is_some() {
+            return Some(Strategy::Stencil);
+        }
         self.layout.as_ref().map(|l| l.chosen)
     }
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        self.stencil = None;
+        if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 4, 2)? {
+            let classes: Vec<_> = runner.stencil().directions.iter().map(|d| d.class).collect();
+            let frames = lk::class_frames(&classes, self.model.frame().rest_length);
+            let inv_valence = (0..system.len())
+                .map(|p| match system.adjacency.valence(p) {
+                    0 => 0.0,
+                    n => 1.0 / n as f64,
+                })
+                .collect();
+            self.stencil = Some(AveragedStencil { runner, frames, inv_valence });
+            self.layout = None;
+            return Ok(());
+        }
         let layout = LearntLayout::build(
             system,
             self.model.frame().rest_length,
@@ -127,6 +158,9 @@ impl<M: SpringModel> LearntAveraged<M> {
     }
 
     fn fits(&self, system: &System) -> bool {
+        if let Some(st) = &self.stencil {
+            return st.runner.fits(system) && st.inv_valence.len() == system.len();
+        }
         match &self.layout {
             Some(l) if l.fits(system) => match l.chosen {
                 Strategy::PerSpring => self.terms.len() == lk::blocks(system.springs.len()),
@@ -242,6 +276,13 @@ impl<M: SpringModel> Stepper for LearntAveraged<M> {
             // Not prepared for this system: prepare now (allocates, once) rather than fail.
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
+        if let Some(st) = &mut self.stencil {
+            // All three stages per row (the external step as the rows are loaded).
+            let method = AveragedRows { model: &self.model, frames: &st.frames, inv_valence: &st.inv_valence };
+            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
+            st.runner.step(isa, &method, system, dt);
+            return;
+        }
         // 1. External step.
         external_step(system, dt);
         // 2.-3. Predictions averaged per particle, applied.
@@ -336,6 +377,114 @@ pub(crate) fn apply(ps: &mut crate::system::Particles, dx: &[DVec3], dv: &[DVec3
         if ps.inv_mass[p] != 0.0 {
             ps.position[p] += dx[p];
             ps.velocity[p] += dv[p];
+        }
+    }
+}
+
+/// The averaged assembly as a [`RowMethod`] of the grid stencil. Stage 1 (the external step)
+/// runs as a row is loaded; each spring writes four terms, the start's
+/// `σ⁻¹ predict(e, σ v_i·u) u` pair and the end's pair seen from the end (`u → −u`), negated
+/// so that the engine's `−` gives the end's own terms; the update averages and applies them.
+struct AveragedRows<'a, M> {
+    model: &'a M,
+    /// The frame of each stencil direction.
+    frames: &'a [ClassFrame],
+    /// `1/n` per particle.
+    inv_valence: &'a [f64],
+}
+
+impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
+    fn channels(&self) -> usize {
+        4
+    }
+
+    fn end_channel(&self) -> usize {
+        2
+    }
+
+    fn sums(&self) -> usize {
+        2
+    }
+
+    /// The row's state after the external step: `v ← v + Δt (g + f_ext/m)`, `x ← x + Δt v`
+    /// (the operations of [`external_step`]; pinned particles keep theirs).
+    #[inline(always)]
+    fn load_row(&self, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow) {
+        row.load(system, r, w);
+        let ps = &system.particles;
+        let range = r * w..(r + 1) * w;
+        let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
+        let g = system.gravity;
+        let [x, y, z] = &mut row.x;
+        let [vx, vy, vz] = &mut row.v;
+        let (x, y, z, vx, vy, vz) = (&mut x[..w], &mut y[..w], &mut z[..w], &mut vx[..w], &mut vy[..w], &mut vz[..w]);
+        for c in 0..w {
+            let inv = inv_mass[c];
+            if inv != 0.0 {
+                let e = ext[c];
+                vx[c] += dt * (g.x + inv * e.x);
+                vy[c] += dt * (g.y + inv * e.y);
+                vz[c] += dt * (g.z + inv * e.z);
+                x[c] += dt * vx[c];
+                y[c] += dt * vy[c];
+                z[c] += dt * vz[c];
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn spring_row(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+    ) {
+        let f = self.frames[direction];
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+            // One frame for both ends: from the end, `d` and `u` are negated exactly.
+            let d = xa - xb;
+            let len = d.length();
+            let u = d * (1.0 / len);
+            let e = f.scale * (len - f.rest_length);
+            let [de, dvel] = self.model.predict(e, f.scale * va.dot(u));
+            let (s, t) = ((f.unscale * de) * u, (f.unscale * dvel) * u);
+            let u_end = -u;
+            let [de, dvel] = self.model.predict(e, f.scale * vb.dot(u_end));
+            let (p, q) = (-((f.unscale * de) * u_end), -((f.unscale * dvel) * u_end));
+            [s.x, s.y, s.z, t.x, t.y, t.z, p.x, p.y, p.z, q.x, q.y, q.z]
+        });
+    }
+
+    /// [`average`] and apply, per axis; a pinned particle keeps its state.
+    #[inline(always)]
+    fn update_row(
+        &self,
+        system: &System,
+        _dt: f64,
+        r: usize,
+        row: &StateRow,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let range = r * w..(r + 1) * w;
+        let (inv_mass, inv_n) = (&system.particles.inv_mass[range.clone()], &self.inv_valence[range]);
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
+        let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
+        for c in 0..w {
+            let k = inv_n[c];
+            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let moved = DVec3::new(x0[c] + sx[c] * k, y0[c] + sy[c] * k, z0[c] + sz[c] * k);
+            let sped = DVec3::new(vx0[c] + tx[c] * k, vy0[c] + ty[c] * k, vz0[c] + tz[c] * k);
+            let pinned = inv_mass[c] == 0.0;
+            next_x[c] = if pinned { old_x } else { moved };
+            next_v[c] = if pinned { old_v } else { sped };
         }
     }
 }

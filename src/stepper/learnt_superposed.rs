@@ -42,10 +42,11 @@
 //! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
 //! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::kernels::{self, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::grid_stencil::{self, RowMethod, StateRow, StencilRunner};
+use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, LearntLayout, SuperposedBlock};
+use super::learnt_kernels::{self as lk, ClassFrame, LearntLayout, SuperposedBlock};
 use super::{Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
@@ -68,6 +69,8 @@ pub struct LearntSuperposed<M> {
     terms: Vec<SuperposedBlock>,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
+    /// The grid stencil and the frame of each of its directions, when it runs.
+    stencil: Option<(StencilRunner, Vec<ClassFrame>)>,
 }
 
 impl<M: SpringModel> LearntSuperposed<M> {
@@ -88,6 +91,7 @@ impl<M: SpringModel> LearntSuperposed<M> {
             terms: Vec::new(),
             next_position: Vec::new(),
             next_velocity: Vec::new(),
+            stencil: None,
         }
     }
 
@@ -102,10 +106,20 @@ impl<M: SpringModel> LearntSuperposed<M> {
     /// The strategy `prepare` settled on (`None` before the first `prepare`).
     #[must_use]
     pub fn chosen_strategy(&self) -> Option<Strategy> {
+        if self.stencil.is_some() {
+            return Some(Strategy::Stencil);
+        }
         self.layout.as_ref().map(|l| l.chosen)
     }
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
+        self.stencil = None;
+        if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 2, 2)? {
+            let classes: Vec<_> = runner.stencil().directions.iter().map(|d| d.class).collect();
+            self.stencil = Some((runner, lk::class_frames(&classes, self.model.frame().rest_length)));
+            self.layout = None;
+            return Ok(());
+        }
         let layout = LearntLayout::build(
             system,
             self.model.frame().rest_length,
@@ -126,6 +140,9 @@ impl<M: SpringModel> LearntSuperposed<M> {
     }
 
     fn fits(&self, system: &System) -> bool {
+        if let Some((runner, _)) = &self.stencil {
+            return runner.fits(system);
+        }
         match &self.layout {
             Some(l) if l.fits(system) => {
                 (l.chosen != Strategy::PerSpring || self.terms.len() == lk::blocks(system.springs.len()))
@@ -161,6 +178,14 @@ pub fn superposed_update(
 }
 
 impl<M: SpringModel> LearntSuperposed<M> {
+    fn step_stencil(&mut self, system: &mut System, dt: f64) {
+        let Some((runner, frames)) = &mut self.stencil else { return };
+        let frame = self.model.frame();
+        let method = SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass };
+        let isa = if self.plain { Isa::Plain } else { Isa::detect() };
+        runner.step(isa, &method, system, dt);
+    }
+
     fn step_per_spring(&mut self, system: &mut System, dt: f64) {
         let Some(l) = &self.layout else { return };
         let model = &self.model;
@@ -242,6 +267,7 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
         match self.chosen_strategy() {
+            Some(Strategy::Stencil) => self.step_stencil(system, dt),
             Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
             _ => self.step_per_particle(system, dt),
         }
@@ -315,4 +341,88 @@ pub fn superposed_increment<M: SpringModel>(system: &System, model: &M, dt: f64,
     let dv = spring_scale * sv + dt * a_ext;
     let dx = dt * ps.velocity[p] + spring_scale * sx + dt * dt * a_ext;
     (dx, dv)
+}
+
+/// The superposed assembly as a [`RowMethod`] of the grid stencil: two terms per spring,
+/// [`lk::superposed_term`] (the same from both ends but for the sign of `u`), and the update
+/// of [`superposed_update`].
+struct SuperposedRows<'a, M> {
+    model: &'a M,
+    /// The frame of each stencil direction.
+    frames: &'a [ClassFrame],
+    train_dt: f64,
+    training_mass: f64,
+}
+
+impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
+    fn channels(&self) -> usize {
+        2
+    }
+
+    fn end_channel(&self) -> usize {
+        0
+    }
+
+    fn sums(&self) -> usize {
+        2
+    }
+
+    #[inline(always)]
+    fn spring_row(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+    ) {
+        let frame = self.frames[direction];
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+            let (s, t) = lk::superposed_term(self.model, self.train_dt, xa - xb, va - vb, frame);
+            [s.x, s.y, s.z, t.x, t.y, t.z]
+        });
+    }
+
+    /// [`superposed_update`] per axis (so the loop vectorises); a pinned particle keeps its
+    /// state.
+    #[inline(always)]
+    fn update_row(
+        &self,
+        system: &System,
+        dt: f64,
+        r: usize,
+        row: &StateRow,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let ps = &system.particles;
+        let range = r * w..(r + 1) * w;
+        let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
+        let g = system.gravity;
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
+        let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
+        let dt2 = dt * dt;
+        for c in 0..w {
+            let inv = inv_mass[c];
+            let e = ext[c];
+            let scale = self.training_mass * inv;
+            let (ax, ay, az) = (g.x + inv * e.x, g.y + inv * e.y, g.z + inv * e.z);
+            let (v0x, v0y, v0z) = (vx0[c], vy0[c], vz0[c]);
+            let dvx = scale * tx[c] + dt * ax;
+            let dvy = scale * ty[c] + dt * ay;
+            let dvz = scale * tz[c] + dt * az;
+            let dxx = dt * v0x + scale * sx[c] + dt2 * ax;
+            let dxy = dt * v0y + scale * sy[c] + dt2 * ay;
+            let dxz = dt * v0z + scale * sz[c] + dt2 * az;
+            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(v0x, v0y, v0z));
+            let pinned = inv == 0.0;
+            next_x[c] = if pinned { old_x } else { DVec3::new(x0[c] + dxx, y0[c] + dxy, z0[c] + dxz) };
+            next_v[c] = if pinned { old_v } else { DVec3::new(v0x + dvx, v0y + dvy, v0z + dvz) };
+        }
+    }
 }

@@ -24,7 +24,7 @@
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
 
-use super::grid_stencil::{GridStencil, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::Stepper;
 use crate::error::{Error, Result};
@@ -301,24 +301,10 @@ impl RowMethod for SpringForceRows {
         b_first: usize,
         out: &mut [&mut [f64]],
     ) {
-        let n = a_cols.len();
-        let ([xax, xay, xaz], [vax, vay, vaz]) = a.columns(a_cols);
-        let ([xbx, xby, xbz], [vbx, vby, vbz]) = b.columns(b_first..b_first + n);
-        let [fx, fy, fz] = out else { unreachable!("one channel") };
-        let (fx, fy, fz) = (&mut fx[..n], &mut fy[..n], &mut fz[..n]);
         let kernels::SpringClass { rest_length, stiffness, damping } = self.classes[direction];
-        for c in 0..n {
-            let f = crate::forces::spring_force(
-                DVec3::new(xax[c], xay[c], xaz[c]),
-                DVec3::new(xbx[c], xby[c], xbz[c]),
-                DVec3::new(vax[c], vay[c], vaz[c]),
-                DVec3::new(vbx[c], vby[c], vbz[c]),
-                rest_length,
-                stiffness,
-                damping,
-            );
-            (fx[c], fy[c], fz[c]) = (f.x, f.y, f.z);
-        }
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+            crate::forces::spring_force(xa, xb, va, vb, rest_length, stiffness, damping).to_array()
+        });
     }
 
     /// [`kernels::kick_drift`] per axis on the row's old state (so the loop vectorises); a
