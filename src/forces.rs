@@ -22,7 +22,7 @@ use glam::DVec3;
 /// that start so are rejected by [`crate::System::new`], and the divergence guard reports one
 /// that gets there during a run.
 #[must_use]
-#[inline]
+#[inline(always)]
 pub fn spring_force(
     xi: DVec3,
     xj: DVec3,

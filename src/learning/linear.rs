@@ -50,7 +50,7 @@ impl LinearSpring {
 }
 
 impl SpringModel for LinearSpring {
-    #[inline]
+    #[inline(always)]
     fn predict(&self, e: f64, v: f64) -> [f64; 2] {
         let [a, g] = self.coefficients;
         [a[0] + a[1] * e + a[2] * v, g[0] + g[1] * e + g[2] * v]

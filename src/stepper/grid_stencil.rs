@@ -462,16 +462,26 @@ fn step_block<K: RowMethod>(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        Isa::Avx2 => unsafe { step_block_avx2(stencil, method, system, dt, first_row, next_x, next_v, scratch) },
+        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`); the guard
+        // checks AVX-512F.
+        Isa::Avx2 if std::arch::is_x86_feature_detected!("avx512f") => unsafe {
+            step_block_avx512(stencil, method, system, dt, first_row, next_x, next_v, scratch)
+        },
         _ => step_block_body(stencil, method, system, dt, first_row, next_x, next_v, scratch),
     }
 }
 
+/// [`step_block_body`] compiled for AVX-512F: twice the vector registers, which the learnt
+/// methods' many term rows need (measured on warp-cloth-128: the averaged step 15 % and the
+/// superposed 7 % faster than with AVX2).
+///
+/// Other CPUs run the baseline build of the body. An AVX2 instantiation next to this one made
+/// this one 30–60 % slower in our measurements (the code LLVM generated for it changed; we did
+/// not find why), so there is none.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,avx512f")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn step_block_avx2<K: RowMethod>(
+unsafe fn step_block_avx512<K: RowMethod>(
     stencil: &GridStencil,
     method: &K,
     system: &System,
