@@ -125,9 +125,11 @@ fn the_stencil_refuses_a_system_it_cannot_run_and_names_why() {
 
 #[test]
 fn the_stencil_handles_any_subset_of_spring_sets() {
+    // 70 x 40: two row blocks on 3 threads (blocks take at least 2048 particles), so the halo
+    // rows are exercised.
     for springs in [r#"["structural"]"#, r#"["shear"]"#, r#"["bend", "structural"]"#, r#"["shear", "bend"]"#] {
         let text = format!(
-            "name = \"subset\"\ndt = 0.002\n[cloth]\nwidth = 13\nheight = 10\nspacing = 0.05\nmass = 0.02\n\
+            "name = \"subset\"\ndt = 0.002\n[cloth]\nwidth = 70\nheight = 40\nspacing = 0.05\nmass = 0.02\n\
              stiffness = 500.0\ndamping = 0.4\nsprings = {springs}\npins = \"top-corners\"\n"
         );
         let spec = scene::SceneSpec::from_toml(&text, std::path::Path::new("subset.toml")).unwrap();

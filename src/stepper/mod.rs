@@ -10,6 +10,11 @@
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
 //! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
+//!
+//! How the fast steppers run a step is their [`Strategy`]: on a grid cloth all three use the
+//! row stencil of [`grid_stencil`] (no index lists, every loop vectorised); elsewhere the
+//! per-spring or per-particle kernels of [`kernels`] and [`learnt_kernels`]. Every strategy
+//! gives the bits of the stepper's simple twin, on any number of threads.
 
 mod explicit_euler;
 pub mod grid_stencil;
