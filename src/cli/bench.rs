@@ -33,7 +33,8 @@ pub struct Args {
     /// One JSON object per case instead of a table.
     #[arg(long)]
     json: bool,
-    /// Also measure the memory bandwidth (a large copy) and print it.
+    /// Also measure the bounds of a step: the memory bandwidth (a large copy) and the divider
+    /// (a square root and a division per spring), and print them.
     #[arg(long)]
     bandwidth: bool,
 }
@@ -82,10 +83,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = parse_threads(&args.threads)?;
     if args.bandwidth {
         let bw = bench::copy_bandwidth(256 << 20, 5);
+        let divider = bench::sqrt_div_seconds(9);
         if args.json {
-            println!("{}", serde_json::json!({ "memory_copy_bytes_per_s": bw, "buffer_bytes": 256u64 << 20 }));
+            println!(
+                "{}",
+                serde_json::json!({
+                    "memory_copy_bytes_per_s": bw,
+                    "buffer_bytes": 256u64 << 20,
+                    "sqrt_div_ns_per_spring": divider * 1e9,
+                })
+            );
         } else {
             println!("memory bandwidth (copy of 256 MiB, read + write, one thread): {:.1} GB/s", bw * 1e-9);
+            println!(
+                "divider bound (one square root and one division per spring, one thread): {:.2} ns/spring",
+                divider * 1e9
+            );
         }
     }
     if !args.json {

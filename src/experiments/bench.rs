@@ -321,6 +321,29 @@ pub fn copy_bandwidth(bytes: usize, repeats: usize) -> f64 {
     2.0 * (n * 8) as f64 / best
 }
 
+/// The divider bound of a spring: seconds per `1/√x` evaluated as one square root and one
+/// division (what [`crate::forces::spring_force`] does per spring, and what the divider
+/// serialises), best of `repeats` passes over 8192 values on the current thread. Every other
+/// operation of a spring can overlap with these; they cannot overlap with each other.
+#[must_use]
+pub fn sqrt_div_seconds(repeats: usize) -> f64 {
+    const N: usize = 8192;
+    let x: Vec<f64> = (0..N).map(|i| 1.0 + i as f64 * 1e-3).collect();
+    let mut out = vec![0.0f64; N];
+    let mut best = f64::INFINITY;
+    for _ in 0..repeats.max(1) {
+        let t = Instant::now();
+        for _ in 0..64 {
+            for (o, &v) in out.iter_mut().zip(std::hint::black_box(&x)) {
+                *o = 1.0 / v.sqrt();
+            }
+            std::hint::black_box(&mut out);
+        }
+        best = best.min(t.elapsed().as_secs_f64() / (64 * N) as f64);
+    }
+    best
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
