@@ -275,8 +275,8 @@ const CHUNK: usize = 8;
 /// (`c` in `a_cols`), component `k` into `out[k]`.
 ///
 /// The columns run in chunks of [`CHUNK`] through fixed-size arrays, so the compiler knows
-/// that nothing aliases and vectorises the chunk whatever the number of terms; the last
-/// columns run one by one. Both evaluate `term`, so they give the same bits.
+/// that nothing aliases and vectorises the chunk whatever the number of terms; a row shorter
+/// than a chunk runs one by one. Both evaluate `term`, so they give the same bits.
 #[inline(always)]
 pub fn spring_terms<const K: usize>(
     a: &StateRow,
@@ -291,7 +291,11 @@ pub fn spring_terms<const K: usize>(
     let (xb, vb) = b.columns(b_first..b_first + n);
     let full = n - n % CHUNK;
     let lanes = |s: &[f64], c0: usize| -> [f64; CHUNK] { s[c0..c0 + CHUNK].try_into().expect("a full chunk") };
-    for c0 in (0..full).step_by(CHUNK) {
+    // The last chunk ends at `n`, overlapping the one before it: its first columns are
+    // computed twice, to the same bits (a term is a pure function of its inputs), and no
+    // column runs the slow one-by-one path unless the row is shorter than a chunk.
+    let last = if n >= CHUNK && n > full { Some(n - CHUNK) } else { None };
+    for c0 in (0..full).step_by(CHUNK).chain(last) {
         let (xa, va) = (xa.map(|s| lanes(s, c0)), va.map(|s| lanes(s, c0)));
         let (xb, vb) = (xb.map(|s| lanes(s, c0)), vb.map(|s| lanes(s, c0)));
         let mut terms = [[0.0; CHUNK]; K];
@@ -306,7 +310,8 @@ pub fn spring_terms<const K: usize>(
             out[k][c0..c0 + CHUNK].copy_from_slice(&terms[k]);
         }
     }
-    for c in full..n {
+    let rest = if last.is_some() { n..n } else { full..n };
+    for c in rest {
         let at = |s: [&[f64]; 3]| DVec3::new(s[0][c], s[1][c], s[2][c]);
         let t = term(at(xa), at(xb), at(va), at(vb));
         for k in 0..K {
@@ -514,6 +519,11 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
 
 /// Steps rows `first_row..first_row + next_x.len() / width` of `system` by `dt` with
 /// `method`, into `next_x` and `next_v`. Reads only the old state of `system`.
+///
+/// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
+/// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
+/// need) and for the baseline otherwise; a call per row costs nothing next to a row's work, and
+/// small functions keep the generated code (and a profile) predictable.
 #[allow(clippy::too_many_arguments)]
 fn step_block<K: RowMethod>(
     isa: Isa,
@@ -526,71 +536,99 @@ fn step_block<K: RowMethod>(
     next_v: &mut [DVec3],
     scratch: &mut BlockScratch,
 ) {
-    match isa {
-        #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`); the guard
-        // checks AVX-512F.
-        Isa::Avx2 if std::arch::is_x86_feature_detected!("avx512f") => unsafe {
-            step_block_avx512(stencil, method, system, dt, first_row, next_x, next_v, scratch)
-        },
-        _ => step_block_body(stencil, method, system, dt, first_row, next_x, next_v, scratch),
-    }
-}
-
-/// [`step_block_body`] compiled for AVX-512F: twice the vector registers, which the learnt
-/// methods' many term rows need (measured on warp-cloth-128: the averaged step 15 % and the
-/// superposed 7 % faster than with AVX2).
-///
-/// Other CPUs run the baseline build of the body. An AVX2 instantiation next to this one made
-/// this one 30–60 % slower in our measurements (the code LLVM generated for it changed; we did
-/// not find why), so there is none.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn step_block_avx512<K: RowMethod>(
-    stencil: &GridStencil,
-    method: &K,
-    system: &System,
-    dt: f64,
-    first_row: usize,
-    next_x: &mut [DVec3],
-    next_v: &mut [DVec3],
-    scratch: &mut BlockScratch,
-) {
-    step_block_body(stencil, method, system, dt, first_row, next_x, next_v, scratch);
-}
-
-/// The stages of one block, in order (see the module docs).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn step_block_body<K: RowMethod>(
-    stencil: &GridStencil,
-    method: &K,
-    system: &System,
-    dt: f64,
-    first_row: usize,
-    next_x: &mut [DVec3],
-    next_v: &mut [DVec3],
-    scratch: &mut BlockScratch,
-) {
+    let wide = Wide::detect(isa);
     let (w, h) = (stencil.width, stencil.height);
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     for r in halo..(halo + RING).min(h) {
-        method.load_row(system, dt, r, w, &mut scratch.state[r % RING]);
+        wide.load_row(method, system, dt, r, w, &mut scratch.state[r % RING]);
     }
     for r in halo..end_row {
-        spring_rows(stencil, method, r, scratch);
+        wide.spring_rows(stencil, method, r, scratch);
         if r >= first_row {
-            gather_row(stencil, method, r, scratch);
+            wide.gather_row(stencil, method, r, scratch);
             let row = (r - first_row) * w;
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
-            method.update_row(system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
+            wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
         }
         if r + RING < h {
-            method.load_row(system, dt, r + RING, w, &mut scratch.state[r % RING]);
+            wide.load_row(method, system, dt, r + RING, w, &mut scratch.state[r % RING]);
         }
     }
+}
+
+/// Whether the stages run their AVX-512F builds: only ever `Wide(true)` on a CPU with it.
+#[derive(Debug, Clone, Copy)]
+struct Wide(bool);
+
+impl Wide {
+    fn detect(isa: Isa) -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if isa == Isa::Avx2 && std::arch::is_x86_feature_detected!("avx512f") {
+            return Wide(true);
+        }
+        let _ = isa;
+        Wide(false)
+    }
+}
+
+/// For each stage, its baseline and AVX-512F builds and the dispatch between them.
+macro_rules! stage {
+    ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*)) => {
+        #[inline(never)]
+        #[allow(clippy::too_many_arguments)]
+        fn $baseline<K: RowMethod>($($arg: $ty),*) {
+            $stage($($arg),*)
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,avx512f")]
+        #[inline(never)]
+        #[allow(clippy::too_many_arguments)]
+        unsafe fn $avx512<K: RowMethod>($($arg: $ty),*) {
+            $stage($($arg),*)
+        }
+
+        impl Wide {
+            #[inline(always)]
+            #[allow(clippy::too_many_arguments)]
+            fn $stage<K: RowMethod>(self, $($arg: $ty),*) {
+                #[cfg(target_arch = "x86_64")]
+                if self.0 {
+                    // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
+                    return unsafe { $avx512($($arg),*) };
+                }
+                $baseline($($arg),*)
+            }
+        }
+    };
+}
+
+stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow));
+stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
+
+/// Stage 1: row `r` of the state, as `method` loads it.
+#[inline(always)]
+fn load_row<K: RowMethod>(method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow) {
+    method.load_row(system, dt, r, w, row);
+}
+
+/// Stage 4: the next state of row `r`, as `method` updates it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn update_row<K: RowMethod>(
+    method: &K,
+    system: &System,
+    dt: f64,
+    r: usize,
+    row: &StateRow,
+    sums: &[Vec<f64>],
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+) {
+    method.update_row(system, dt, r, row, sums, next_x, next_v);
 }
 
 /// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
