@@ -41,6 +41,7 @@
 use super::kernels::{Isa, SpringClass};
 use crate::system::{System, Topology};
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Largest row offset of a stencil spring.
 pub const MAX_ROW_OFFSET: usize = 2;
@@ -412,77 +413,18 @@ impl StencilRunner {
             let (x, v) = (&mut self.next_position, &mut self.next_velocity);
             step_block(isa, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
         } else {
-            // Thread `i` of the pool always takes blocks `i, i + threads, …`, so a block's rows
-            // stay in one core's cache from step to step (with rayon's work stealing they
-            // moved between cores at every step: 2 threads ran warp-cloth-128 1.3× faster than
-            // one, instead of 1.8×). The results do not depend on which thread runs a block.
-            let blocks = BlockPointers::new(
-                &mut self.next_position,
-                &mut self.next_velocity,
-                &mut self.blocks,
-                rows * stencil.width,
-            );
-            rayon::broadcast(|ctx| {
-                for b in (ctx.index()..blocks.count).step_by(ctx.num_threads()) {
-                    // SAFETY: block `b` is taken by this thread only (the blocks are dealt out
-                    // by thread index), and the broadcast returns before the buffers change.
-                    let (x, v, scratch) = unsafe { blocks.block(b) };
-                    step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch);
-                }
-            });
+            // (Dealing blocks to threads by index with `rayon::broadcast`, to keep a block's rows
+            // in one core's cache, measured no faster than this on the VM, A/B in one session.)
+            let chunk = rows * stencil.width;
+            self.next_position
+                .par_chunks_mut(chunk)
+                .zip(self.next_velocity.par_chunks_mut(chunk))
+                .zip(self.blocks.par_iter_mut())
+                .enumerate()
+                .for_each(|(b, ((x, v), scratch))| step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch));
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
         std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
-    }
-}
-
-/// Raw views of the next-state buffers and the block scratch, for handing disjoint blocks to
-/// the threads of a [`rayon::broadcast`].
-struct BlockPointers {
-    x: *mut DVec3,
-    v: *mut DVec3,
-    scratch: *mut BlockScratch,
-    len: usize,
-    chunk: usize,
-    count: usize,
-}
-
-// SAFETY: the pointers are only dereferenced through `block`, whose callers take disjoint
-// blocks; the buffers are plain data.
-unsafe impl Sync for BlockPointers {}
-
-impl BlockPointers {
-    fn new(x: &mut [DVec3], v: &mut [DVec3], scratch: &mut [BlockScratch], chunk: usize) -> Self {
-        assert_eq!(x.len(), v.len());
-        assert!(scratch.len() * chunk >= x.len(), "a scratch for every block");
-        BlockPointers {
-            x: x.as_mut_ptr(),
-            v: v.as_mut_ptr(),
-            scratch: scratch.as_mut_ptr(),
-            len: x.len(),
-            chunk,
-            count: x.len().div_ceil(chunk).min(scratch.len()),
-        }
-    }
-
-    /// Block `b`'s rows of the next state and its scratch.
-    ///
-    /// # Safety
-    /// No two live results may be of the same block, and the buffers given to
-    /// [`BlockPointers::new`] must outlive them untouched.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn block(&self, b: usize) -> (&mut [DVec3], &mut [DVec3], &mut BlockScratch) {
-        assert!(b < self.count, "block {b} of {}", self.count);
-        let start = b * self.chunk;
-        let len = self.chunk.min(self.len - start);
-        // SAFETY: `start + len <= self.len` and `b < scratch.len()`; exclusivity is the caller's.
-        unsafe {
-            (
-                std::slice::from_raw_parts_mut(self.x.add(start), len),
-                std::slice::from_raw_parts_mut(self.v.add(start), len),
-                &mut *self.scratch.add(b),
-            )
-        }
     }
 }
 
