@@ -186,8 +186,8 @@ impl Isa {
 }
 
 /// Lanes of the vector kernels: four f64 fill one AVX2 register. A spring costs one square
-/// root and three divisions, and this machine's divider takes the same time per element for
-/// 2, 4 or 8 lanes, so AVX-512 would not help.
+/// root and one division, and this machine's divider takes the same time per element for
+/// 2, 4 or 8 lanes, so wider vectors would not help these gathers.
 pub const LANES: usize = 4;
 
 /// Per-spring forces on each spring's `i`, in structure-of-arrays form (N, per axis).

@@ -6,10 +6,10 @@
 //! out. For a linear model the scale cancels in every term but the intercept, so a learnt spring
 //! keeps its stiffness per unit elongation whatever the rest length of the spring it drives.
 //!
-//! The direction is computed as `u = d · (1/|d|)`: one division instead of three (the
-//! divider bounds the learnt steppers' kernels). It rounds differently from the reference
-//! force's `d/|d|` (by an ulp), which is why the learnt superposed step with an exact model
-//! equals semi-implicit Euler to round-off rather than bit for bit.
+//! The direction is computed as `u = d · (1/|d|)`, as the reference force computes it (one
+//! division per spring; the divider bounds the kernels). The learnt superposed step with an
+//! exact model still equals semi-implicit Euler only to round-off: its terms are computed in
+//! another order (the training-frame scalings and the split of the drift).
 
 use glam::DVec3;
 
@@ -33,7 +33,7 @@ pub fn to_training_frame(xi: DVec3, xj: DVec3, rest_length: f64, training_rest_l
     let d = xi - xj;
     let len = d.length();
     let scale = training_rest_length / rest_length;
-    // One division: `u = d · (1/|d|)` (not `d/|d|` per axis, as the reference force does).
+    // One division: `u = d · (1/|d|)`, as in the reference force.
     let inv_len = 1.0 / len;
     FrameSample { u: d * inv_len, e: scale * (len - rest_length), unscale: rest_length / training_rest_length, scale }
 }
