@@ -160,3 +160,24 @@ fn a_stepper_prepared_for_one_system_adapts_to_another() {
     simple.step(&mut sb, dt);
     assert_same(&fb, &sb, "re-prepared on the fly");
 }
+
+/// The stencil takes its summation order from the adjacency, so a cloth whose spring list runs
+/// backwards (every particle sums its springs in the reverse order) still gives the simple
+/// path's bits.
+#[test]
+fn the_stencil_follows_the_adjacency_order_of_a_reversed_spring_list() {
+    let (sys, dt) = moving_cloth("cloth-40x60");
+    let sp = &sys.springs;
+    let mut rev = regcloth::system::Springs::default();
+    for s in (0..sp.len()).rev() {
+        rev.push(sp.i[s] as usize, sp.j[s] as usize, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
+    }
+    let mut reversed = regcloth::System::new(sys.particles.clone(), rev, sys.gravity, sys.topology).unwrap();
+    reversed.particles.velocity = sys.particles.velocity.clone();
+    let simple = run(SimpleSemiImplicitEuler::default(), reversed.clone(), dt, 30, 1);
+    let stencil = run(SemiImplicitEuler::with_strategy(Strategy::Stencil), reversed.clone(), dt, 30, 2);
+    assert_same(&stencil, &simple, "reversed spring list");
+    // The forward and reversed cloths differ by round-off only: the order changes the sums.
+    let forward = run(SimpleSemiImplicitEuler::default(), sys, dt, 30, 1);
+    assert_ne!(bits(&forward.particles.position), bits(&simple.particles.position));
+}

@@ -14,7 +14,7 @@
 //!   lines are drawn where cells are at least 6 px wide.
 //! * **Ropes and points**: segments as shaded tubes and particles as shaded spheres (impostor
 //!   discs whose normal comes from the disc coordinates), z-buffered with the cloth.
-//! * **Colouring**: an optional per-particle scalar maps through [`viridis`](super::scalars::viridis)
+//! * **Colouring**: an optional per-particle scalar maps through [`super::scalars::viridis`]
 //!   over a range (given, or the scalars' own) and a colour bar with labels is drawn at the right.
 //! * Every panel is rendered at `supersample²` samples per pixel and box-filtered; text uses the
 //!   bundled DejaVu Sans. Everything is sequential f64 arithmetic, so the same input gives the

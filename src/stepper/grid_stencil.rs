@@ -50,10 +50,10 @@ pub const MAX_COL_OFFSET: usize = 2;
 /// Rows held by the state and spring rings.
 const RING: usize = MAX_ROW_OFFSET + 1;
 /// Smallest block of rows a parallel task takes.
-const MIN_BLOCK_ROWS: usize = 8;
+pub const MIN_BLOCK_ROWS: usize = 8;
 /// Smallest block of particles a parallel task takes: below it a step is a few microseconds,
 /// and waking a second thread costs more than it saves (measured on warp-cloth-32).
-const MIN_BLOCK_PARTICLES: usize = 2048;
+pub const MIN_BLOCK_PARTICLES: usize = 2048;
 
 /// One spring offset of the stencil: the spring from site `(r, c)` to `(r + dr, c + dc)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -270,7 +270,7 @@ pub trait RowMethod: Sync {
 }
 
 /// Columns per chunk of [`spring_terms`]: two AVX-512 or four AVX2 registers.
-const CHUNK: usize = 8;
+pub const CHUNK: usize = 8;
 
 /// Stage 2 for any method: `term(x_a, x_b, v_a, v_b)` of every spring `a[c] → b[b_first + c]`
 /// (`c` in `a_cols`), component `k` into `out[k]`.
@@ -648,3 +648,92 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch
 
 /// Entries summed per pass of [`gather_row`].
 const GATHER_GROUP: usize = 6;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene;
+    use crate::system::Springs;
+
+    fn cloth(name: &str) -> System {
+        scene::load(name).unwrap().build().unwrap()
+    }
+
+    /// The system with its springs replaced by `springs`.
+    fn with_springs(sys: &System, springs: Springs) -> System {
+        System::new(sys.particles.clone(), springs, sys.gravity, sys.topology).unwrap()
+    }
+
+    fn spring_list(sys: &System, order: impl Iterator<Item = usize>) -> Springs {
+        let sp = &sys.springs;
+        let mut out = Springs::default();
+        for s in order {
+            out.push(sp.i[s] as usize, sp.j[s] as usize, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
+        }
+        out
+    }
+
+    #[test]
+    fn a_full_cloth_has_six_offsets_and_twelve_entries() {
+        let st = GridStencil::detect(&cloth("cloth-12x9")).unwrap();
+        assert_eq!((st.width, st.height), (12, 9));
+        let mut offsets: Vec<_> = st.directions.iter().map(|d| (d.dr, d.dc)).collect();
+        offsets.sort();
+        assert_eq!(offsets, [(0, 1), (0, 2), (1, -1), (1, 0), (1, 1), (2, 0)]);
+        assert_eq!(st.order.len(), 12);
+    }
+
+    #[test]
+    fn every_reason_to_refuse_a_stencil_is_named() {
+        let sys = cloth("cloth-12x9");
+        let n = sys.springs.len();
+        let mut points = sys.clone();
+        points.topology = Topology::Points;
+        let missing = with_springs(&sys, spring_list(&sys, 1..n));
+        let repeated = with_springs(&sys, spring_list(&sys, (0..n).chain([7])));
+        // A spring that reaches three columns.
+        let mut far = spring_list(&sys, 0..n);
+        far.push(0, 3, 0.3, 1.0, 0.0);
+        let far = with_springs(&sys, far);
+        // Interleave the spring list so that particles list their springs in different orders.
+        let shuffled = with_springs(&sys, spring_list(&sys, (0..n).map(|s| (s * 7919) % n)));
+        for (what, system, reason) in [
+            ("points", points, "not a grid"),
+            ("missing", missing, "not one at each"),
+            ("repeated", repeated, "repeats a spring"),
+            ("far", far, "spans the offset (0, 3)"),
+            ("shuffled", shuffled, "in another order"),
+        ] {
+            let err = GridStencil::detect(&system).unwrap_err();
+            assert!(err.contains(reason), "{what}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_reversed_spring_list_still_has_a_stencil_in_the_reversed_order() {
+        let sys = cloth("cloth-12x9");
+        let forward = GridStencil::detect(&sys).unwrap();
+        let reversed = GridStencil::detect(&with_springs(&sys, spring_list(&sys, (0..sys.springs.len()).rev())))
+            .expect("one common order, reversed");
+        let key = |st: &GridStencil| {
+            st.order
+                .iter()
+                .map(|e| (st.directions[e.direction].dr, st.directions[e.direction].dc, e.end))
+                .collect::<Vec<_>>()
+        };
+        let mut back = key(&reversed);
+        back.reverse();
+        assert_eq!(key(&forward), back);
+    }
+
+    #[test]
+    fn blocks_cover_the_grid_and_respect_the_minimum_size() {
+        for (w, h, threads) in [(128, 128, 2), (32, 32, 2), (1024, 1024, 2), (70, 40, 3), (5, 3, 8)] {
+            let (rows, count) = blocks(w, h, threads);
+            assert!(rows * count >= h && rows * (count - 1) < h, "{w}x{h}: {rows} x {count}");
+            assert!(count == 1 || rows * w >= MIN_BLOCK_PARTICLES, "{w}x{h}: blocks of {rows} rows");
+        }
+        assert_eq!(blocks(32, 32, 2).1, 1, "a 32² cloth is one block");
+        assert_eq!(blocks(128, 128, 2), (64, 2));
+    }
+}
