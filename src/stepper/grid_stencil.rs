@@ -406,19 +406,12 @@ impl StencilRunner {
     /// One step of `method`: every block in parallel into the next-state buffers, which are
     /// then swapped in.
     pub fn step<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64) {
-        self.step_with(Wide::detect(isa), method, system, dt);
-    }
-
-    /// [`StencilRunner::step`] with the stages' build chosen by the caller (tests compare the
-    /// builds). Panics if this CPU cannot run `wide` ([`Wide::runs_here`]).
-    pub fn step_with<K: RowMethod>(&mut self, wide: Wide, method: &K, system: &mut System, dt: f64) {
-        assert!(wide.runs_here(), "{wide:?} is not available on this CPU");
         let stencil = &self.stencil;
         let sys = &*system;
         let rows = self.block_rows;
         if self.blocks.len() == 1 {
             let (x, v) = (&mut self.next_position, &mut self.next_velocity);
-            step_block(wide, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
+            step_block(isa, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
         } else {
             // (Dealing blocks to threads by index with `rayon::broadcast`, to keep a block's rows
             // in one core's cache, measured no faster than this on the VM, A/B in one session.)
@@ -428,7 +421,7 @@ impl StencilRunner {
                 .zip(self.next_velocity.par_chunks_mut(chunk))
                 .zip(self.blocks.par_iter_mut())
                 .enumerate()
-                .for_each(|(b, ((x, v), scratch))| step_block(wide, stencil, method, sys, dt, b * rows, x, v, scratch));
+                .for_each(|(b, ((x, v), scratch))| step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch));
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
         std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
@@ -471,11 +464,11 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
 ///
 /// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
 /// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
-/// need), else for AVX2, else for the baseline; a call per row costs nothing next to a row's
-/// work, and small functions keep the generated code (and a profile) predictable.
+/// need) and for the baseline otherwise; a call per row costs nothing next to a row's work, and
+/// small functions keep the generated code (and a profile) predictable.
 #[allow(clippy::too_many_arguments)]
 fn step_block<K: RowMethod>(
-    wide: Wide,
+    isa: Isa,
     stencil: &GridStencil,
     method: &K,
     system: &System,
@@ -485,6 +478,7 @@ fn step_block<K: RowMethod>(
     next_v: &mut [DVec3],
     scratch: &mut BlockScratch,
 ) {
+    let wide = Wide::detect(isa);
     let (w, h) = (stencil.width, stencil.height);
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
@@ -505,66 +499,27 @@ fn step_block<K: RowMethod>(
     }
 }
 
-/// Which build of the stages runs. All give the same bits (IEEE operations, nothing fused).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Wide {
-    /// Baseline x86-64 (or any other target).
-    Baseline,
-    /// AVX2: chosen only on a CPU with AVX2 and without AVX-512F.
-    Avx2,
-    /// AVX-512F (and AVX2): chosen only on a CPU with both.
-    Avx512,
-}
+/// Whether the stages run their AVX-512F builds: only ever `Wide(true)` on a CPU with it.
+#[derive(Debug, Clone, Copy)]
+struct Wide(bool);
 
 impl Wide {
-    /// The widest build this CPU runs, within what `isa` allows (`Isa::Plain`: the baseline).
-    #[must_use]
-    pub fn detect(isa: Isa) -> Self {
+    fn detect(isa: Isa) -> Self {
         #[cfg(target_arch = "x86_64")]
-        if isa == Isa::Avx2 {
-            return if std::arch::is_x86_feature_detected!("avx512f") { Wide::Avx512 } else { Wide::Avx2 };
+        if isa == Isa::Avx2 && std::arch::is_x86_feature_detected!("avx512f") {
+            return Wide(true);
         }
         let _ = isa;
-        Wide::Baseline
-    }
-
-    /// True if this CPU runs this build.
-    #[must_use]
-    pub fn runs_here(self) -> bool {
-        match self {
-            Wide::Baseline => true,
-            #[cfg(target_arch = "x86_64")]
-            Wide::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
-            #[cfg(target_arch = "x86_64")]
-            Wide::Avx512 => {
-                std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("avx512f")
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            _ => false,
-        }
-    }
-
-    /// Every build this CPU runs (tests compare them).
-    #[must_use]
-    pub fn available() -> Vec<Wide> {
-        [Wide::Baseline, Wide::Avx2, Wide::Avx512].into_iter().filter(|w| w.runs_here()).collect()
+        Wide(false)
     }
 }
 
-/// For each stage, its baseline, AVX2 and AVX-512F builds and the dispatch between them.
+/// For each stage, its baseline and AVX-512F builds and the dispatch between them.
 macro_rules! stage {
-    ($stage:ident, $baseline:ident, $avx2:ident, $avx512:ident, ($($arg:ident: $ty:ty),*)) => {
+    ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*)) => {
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
         fn $baseline<K: RowMethod>($($arg: $ty),*) {
-            $stage($($arg),*)
-        }
-
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2")]
-        #[inline(never)]
-        #[allow(clippy::too_many_arguments)]
-        unsafe fn $avx2<K: RowMethod>($($arg: $ty),*) {
             $stage($($arg),*)
         }
 
@@ -580,25 +535,21 @@ macro_rules! stage {
             #[inline(always)]
             #[allow(clippy::too_many_arguments)]
             fn $stage<K: RowMethod>(self, $($arg: $ty),*) {
-                match self {
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: `Wide::Avx2` is only used on a CPU with AVX2 (`Wide::detect`,
-                    // `StencilRunner::step_with` checks `Wide::runs_here`).
-                    Wide::Avx2 => unsafe { $avx2($($arg),*) },
-                    #[cfg(target_arch = "x86_64")]
-                    // SAFETY: as above, with AVX-512F.
-                    Wide::Avx512 => unsafe { $avx512($($arg),*) },
-                    _ => $baseline($($arg),*),
+                #[cfg(target_arch = "x86_64")]
+                if self.0 {
+                    // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
+                    return unsafe { $avx512($($arg),*) };
                 }
+                $baseline($($arg),*)
             }
         }
     };
 }
 
-stage!(load_row, load_row_baseline, load_row_avx2, load_row_avx512, (method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow));
-stage!(spring_rows, spring_rows_baseline, spring_rows_avx2, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
-stage!(gather_row, gather_row_baseline, gather_row_avx2, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
-stage!(update_row, update_row_baseline, update_row_avx2, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
+stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow));
+stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 /// Stage 1: row `r` of the state, as `method` loads it.
 #[inline(always)]
@@ -773,38 +724,6 @@ mod tests {
         let mut back = key(&reversed);
         back.reverse();
         assert_eq!(key(&forward), back);
-    }
-
-    #[test]
-    fn every_build_of_the_stages_gives_the_same_bits() {
-        let mut sys = cloth("cloth-40x30");
-        for p in 0..sys.len() {
-            let t = p as f64;
-            sys.particles.velocity[p] = 0.3 * glam::DVec3::new((t * 0.37).sin(), (t * 0.11).cos(), (t * 0.73).sin());
-        }
-        let stencil = GridStencil::detect(&sys).unwrap();
-        let method = crate::stepper::SpringForceRows::new(&stencil);
-        let run = |wide: Wide| {
-            let mut s = sys.clone();
-            let mut runner = StencilRunner::new(&s, stencil.clone(), 1, 1);
-            for _ in 0..25 {
-                runner.step_with(wide, &method, &mut s, 1e-3);
-            }
-            s
-        };
-        let bits = |s: &System| {
-            s.particles
-                .position
-                .iter()
-                .chain(&s.particles.velocity)
-                .map(|x| x.to_array().map(f64::to_bits))
-                .collect::<Vec<_>>()
-        };
-        let baseline = run(Wide::Baseline);
-        assert_ne!(bits(&baseline), bits(&sys), "nothing moved");
-        for wide in Wide::available() {
-            assert_eq!(bits(&run(wide)), bits(&baseline), "{wide:?}");
-        }
     }
 
     #[test]

@@ -28,9 +28,7 @@ mod semi_implicit_euler;
 pub use explicit_euler::ExplicitEuler;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
-pub use semi_implicit_euler::{
-    SemiImplicitEuler, SimpleSemiImplicitEuler, SpringForceRows, Strategy, AUTO_PER_SPRING_MAX_BYTES,
-};
+pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
 
 use crate::error::{Error, Result};
 use crate::system::System;

@@ -260,7 +260,7 @@ impl SemiImplicitEuler {
     fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
         self.layout =
             StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
-        let method = SpringForceRows::new(&stencil);
+        let method = SpringForceRows { classes: stencil.directions.iter().map(|d| d.class).collect() };
         self.stencil = Some((StencilRunner::new(system, stencil, 1, 1), method));
         self.chosen = Some(Strategy::Stencil);
         self.spring_force.resize(0);
@@ -276,14 +276,6 @@ impl SemiImplicitEuler {
 pub struct SpringForceRows {
     /// The spring class of each stencil direction.
     classes: Vec<kernels::SpringClass>,
-}
-
-impl SpringForceRows {
-    /// The force rows of `stencil`'s directions.
-    #[must_use]
-    pub fn new(stencil: &GridStencil) -> Self {
-        SpringForceRows { classes: stencil.directions.iter().map(|d| d.class).collect() }
-    }
 }
 
 impl RowMethod for SpringForceRows {
