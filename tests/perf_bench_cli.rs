@@ -42,6 +42,7 @@ fn json_has_one_object_per_case_with_the_documented_fields() {
             assert!(v.get(key).is_some(), "missing {key} in {v}");
         }
         assert_eq!(v["scene"], "warp-cloth-32");
+        assert_eq!(v["strategy"], "stencil", "a grid cloth runs as a stencil: {v}");
         assert_eq!(v["samples"], 2);
         let (step, frame) = (v["ms_per_step"].as_f64().unwrap(), v["ms_per_frame"].as_f64().unwrap());
         assert!(step > 0.0 && (frame / step - 16.0).abs() < 1e-9);

@@ -103,8 +103,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !args.json {
         println!(
-            "{:<17} {:<22} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
-            "scene", "method", "thr", "particles", "springs", "ms/step", "min", "ms/frame", "springs/s", "speedup"
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
+            "scene",
+            "method",
+            "strategy",
+            "thr",
+            "particles",
+            "springs",
+            "ms/step",
+            "min",
+            "ms/frame",
+            "springs/s",
+            "speedup"
         );
     }
     let mut one_thread: Vec<(String, Method, f64)> = Vec::new();
@@ -122,9 +132,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .find(|(s, m, _)| *s == case.scene && *m == case.method)
             .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
         println!(
-            "{:<17} {:<22} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
             r.scene,
             r.method.name(),
+            r.strategy.unwrap_or("-"),
             r.threads,
             r.particles,
             r.springs,

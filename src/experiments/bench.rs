@@ -199,6 +199,8 @@ pub struct CaseResult {
     pub sample_ms_per_step: Vec<f64>,
     /// Whether every position and velocity was finite after the last sample.
     pub finite: bool,
+    /// How the stepper ran (`stencil`, `per-spring`, `per-particle`), for steppers that choose.
+    pub strategy: Option<&'static str>,
 }
 
 /// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
@@ -242,8 +244,10 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     let mut stepper = case.method.stepper(&spec, &system)?;
     let pool = thread_pool(case.threads)?;
     let dt = spec.dt;
-    let (samples, steps_per_sample) = pool.install(|| -> Result<(Vec<f64>, usize)> {
+    type Timed = (Vec<f64>, usize, Option<&'static str>);
+    let (samples, steps_per_sample, strategy) = pool.install(|| -> Result<Timed> {
         stepper.prepare(&system, dt)?;
+        let strategy = stepper.strategy().map(|s| s.name());
         // Warm-up: caches, page faults, thread wake-up, and a first estimate of a step.
         let start = Instant::now();
         let mut steps = 0usize;
@@ -264,7 +268,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
             }
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }
-        Ok((samples, steps_per_sample))
+        Ok((samples, steps_per_sample, strategy))
     })?;
     let ps = &system.particles;
     let finite = ps.position.iter().chain(&ps.velocity).all(|x| x.is_finite());
@@ -286,6 +290,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         steps_per_sample,
         sample_ms_per_step: samples,
         finite,
+        strategy,
     })
 }
 

@@ -256,6 +256,10 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
         "learnt-superposed"
     }
 
+    fn strategy(&self) -> Option<Strategy> {
+        self.chosen_strategy()
+    }
+
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
         crate::learning::check_dt(self.model.frame().dt, dt)?;
         self.prepare_layout(system)

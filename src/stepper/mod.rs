@@ -45,6 +45,12 @@ pub trait Stepper: Send {
 
     /// Advances `system` by `dt`. Pinned particles (inverse mass zero) never move.
     fn step(&mut self, system: &mut System, dt: f64);
+
+    /// How `prepare` chose to run the step, for steppers that choose ([`Strategy`]); `None`
+    /// for the others and before `prepare`.
+    fn strategy(&self) -> Option<Strategy> {
+        None
+    }
 }
 
 /// The physics-based integrators, as named on the command line.

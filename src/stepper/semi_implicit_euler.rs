@@ -82,6 +82,19 @@ pub enum Strategy {
     PerParticle,
 }
 
+impl Strategy {
+    /// The name in benchmark results: `auto`, `stencil`, `per-spring`, `per-particle`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Auto => "auto",
+            Strategy::Stencil => "stencil",
+            Strategy::PerSpring => "per-spring",
+            Strategy::PerParticle => "per-particle",
+        }
+    }
+}
+
 /// Largest per-spring force buffer (24 bytes a spring) for which [`Strategy::Auto`] computes
 /// each spring once: about half of this machine's 2 MiB of L2 cache per core, times the two
 /// cores.
@@ -188,6 +201,10 @@ impl SemiImplicitEuler {
 impl Stepper for SemiImplicitEuler {
     fn name(&self) -> &'static str {
         "msm-semi-implicit"
+    }
+
+    fn strategy(&self) -> Option<Strategy> {
+        self.chosen_strategy()
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
