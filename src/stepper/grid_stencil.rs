@@ -98,6 +98,12 @@ pub struct GridStencil {
 }
 
 impl GridStencil {
+    /// The spring class of each direction, in direction order.
+    #[must_use]
+    pub fn classes(&self) -> Vec<SpringClass> {
+        self.directions.iter().map(|d| d.class).collect()
+    }
+
     /// The stencil of `system`, or why it has none (a reason for a log or an error).
     ///
     /// It has one when the topology is a grid, every spring joins two sites at most

@@ -124,8 +124,7 @@ impl<M: SpringModel> LearntAveraged<M> {
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
         self.stencil = None;
         if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 4, 2)? {
-            let classes: Vec<_> = runner.stencil().directions.iter().map(|d| d.class).collect();
-            let frames = lk::class_frames(&classes, self.model.frame().rest_length);
+            let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
             let inv_valence = (0..system.len())
                 .map(|p| match system.adjacency.valence(p) {
                     0 => 0.0,

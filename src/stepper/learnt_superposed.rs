@@ -115,8 +115,8 @@ impl<M: SpringModel> LearntSuperposed<M> {
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
         self.stencil = None;
         if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 2, 2)? {
-            let classes: Vec<_> = runner.stencil().directions.iter().map(|d| d.class).collect();
-            self.stencil = Some((runner, lk::class_frames(&classes, self.model.frame().rest_length)));
+            let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
+            self.stencil = Some((runner, frames));
             self.layout = None;
             return Ok(());
         }

@@ -277,7 +277,7 @@ impl SemiImplicitEuler {
     fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
         self.layout =
             StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
-        let method = SpringForceRows { classes: stencil.directions.iter().map(|d| d.class).collect() };
+        let method = SpringForceRows { classes: stencil.classes() };
         self.stencil = Some((StencilRunner::new(system, stencil, 1, 1), method));
         self.chosen = Some(Strategy::Stencil);
         self.spring_force.resize(0);
