@@ -327,6 +327,9 @@ pub fn spring_terms<const K: usize>(
     }
 }
 
+/// `f64`s in a cache line.
+const LINE: usize = 8;
+
 /// Most vector terms a spring may write.
 pub const MAX_CHANNELS: usize = 4;
 
@@ -334,7 +337,7 @@ pub const MAX_CHANNELS: usize = 4;
 #[derive(Debug, Clone, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
-    /// `[slot][direction][channel][axis][MAX_COL_OFFSET + column]`, padded with zeros.
+    /// `[slot][direction][channel][axis][LINE + column]`, padded with zeros (see [`padded`]).
     springs: Vec<f64>,
     /// `[sum][axis][column]`.
     sums: Vec<Vec<f64>>,
@@ -348,7 +351,8 @@ impl BlockScratch {
         let w = stencil.width;
         BlockScratch {
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
-            springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w)],
+            // One cache line of slack, so that every row can start on a line (see `at`).
+            springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w) + LINE],
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
             channels,
@@ -357,13 +361,29 @@ impl BlockScratch {
 
     /// Offset of a padded spring row.
     fn at(&self, stencil: &GridStencil, slot: usize, direction: usize, row: usize) -> usize {
-        ((slot * stencil.directions.len() + direction) * self.channels * 3 + row) * padded(stencil.width)
+        ring_offset(&self.springs, stencil, self.channels, slot, direction, row)
     }
 }
 
-/// Length of a padded spring row.
+/// Offset in the spring ring `springs` of the padded row `row` (channel-major, then axis) of
+/// `direction` in `slot`: the first cache line of the buffer, then whole rows.
+fn ring_offset(
+    springs: &[f64],
+    stencil: &GridStencil,
+    channels: usize,
+    slot: usize,
+    direction: usize,
+    row: usize,
+) -> usize {
+    let aligned = springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
+    aligned + ((slot * stencil.directions.len() + direction) * channels * 3 + row) * padded(stencil.width)
+}
+
+/// Length of a padded spring row: a front pad of [`LINE`] zeros, the row, at least
+/// [`MAX_COL_OFFSET`] zeros, rounded up to whole cache lines, so that column 0 of every row
+/// starts a cache line and a vector load of unshifted columns never splits across two.
 fn padded(width: usize) -> usize {
-    width + 2 * MAX_COL_OFFSET
+    (LINE + width + MAX_COL_OFFSET).next_multiple_of(LINE)
 }
 
 /// A grid stencil with everything a stepper needs to run it: the row blocks, their scratch
@@ -593,7 +613,7 @@ fn spring_rows<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratc
         let region = &mut scratch.springs[start..start + rows * padded(w)];
         let mut out: [&mut [f64]; MAX_CHANNELS * 3] = Default::default();
         for (k, row) in region.chunks_exact_mut(padded(w)).enumerate() {
-            out[k] = &mut row[MAX_COL_OFFSET + cols.start..][..n];
+            out[k] = &mut row[LINE + cols.start..][..n];
         }
         let out = &mut out[..rows];
         if r + dir.dr >= h {
@@ -630,25 +650,59 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch
                 let (row, shift, channel) =
                     if e.end { (r.checked_sub(dir.dr), -dir.dc, end_channel + term) } else { (Some(r), 0, term) };
                 if let Some(row) = row {
-                    let at = ((row % RING * stencil.directions.len() + e.direction) * scratch.channels * 3
-                        + channel * 3
-                        + axis)
-                        * padded(w);
-                    starts[k] = at + (MAX_COL_OFFSET as isize + shift) as usize;
+                    let at = ring_offset(
+                        &scratch.springs,
+                        stencil,
+                        scratch.channels,
+                        row % RING,
+                        e.direction,
+                        channel * 3 + axis,
+                    );
+                    starts[k] = at + (LINE as isize + shift) as usize;
                     signs[k] = if e.end { -1.0 } else { 1.0 };
                 }
             }
             let (springs, zeros) = (&scratch.springs, &scratch.zeros[..w]);
             let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
             let t: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
-            for c in 0..w {
-                let mut s = sum[c];
-                for k in 0..GATHER_GROUP {
-                    s += signs[k] * t[k][c];
-                }
-                sum[c] = s;
+            let negative = (0..GATHER_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
+            // The sign patterns of the built-in cloths' order (structural, shear, bend, each
+            // as end, end, start, start) get their own loops: a subtraction is one operation,
+            // a multiplication by −1 and an addition two.
+            match negative {
+                0b11_0011 => sum_group::<0b11_0011>(sum, &t),
+                0b00_1100 => sum_group::<0b00_1100>(sum, &t),
+                _ => sum_group_signed(sum, &t, &signs),
             }
         }
+    }
+}
+
+/// `sum[c] ± t[k][c]` for each entry `k` in order, `−` where bit `k` of `NEGATIVE` is set.
+#[inline(always)]
+fn sum_group<const NEGATIVE: u32>(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP]) {
+    for c in 0..sum.len() {
+        let mut s = sum[c];
+        for (k, t) in t.iter().enumerate() {
+            if NEGATIVE >> k & 1 == 1 {
+                s -= t[c];
+            } else {
+                s += t[c];
+            }
+        }
+        sum[c] = s;
+    }
+}
+
+/// `sum[c] + σ_k·t[k][c]` for each entry `k` in order: any sign pattern.
+#[inline(always)]
+fn sum_group_signed(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; GATHER_GROUP]) {
+    for c in 0..sum.len() {
+        let mut s = sum[c];
+        for k in 0..GATHER_GROUP {
+            s += signs[k] * t[k][c];
+        }
+        sum[c] = s;
     }
 }
 
