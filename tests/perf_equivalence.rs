@@ -181,3 +181,28 @@ fn the_stencil_follows_the_adjacency_order_of_a_reversed_spring_list() {
     let forward = run(SimpleSemiImplicitEuler::default(), sys, dt, 30, 1);
     assert_ne!(bits(&forward.particles.position), bits(&simple.particles.position));
 }
+
+/// A stepper cloned in the middle of a run goes on exactly as the original: its scratch is
+/// rebuilt, never copied with padding that another buffer address would misplace.
+#[test]
+fn a_stepper_cloned_mid_run_goes_on_bit_for_bit() {
+    let (mut sys, dt) = moving_cloth("cloth-37x23");
+    let mut stepper = SemiImplicitEuler::default();
+    stepper.prepare(&sys, dt).unwrap();
+    for _ in 0..20 {
+        stepper.step(&mut sys, dt);
+    }
+    let mut copies: Vec<SemiImplicitEuler> = (0..4).map(|_| stepper.clone()).collect();
+    let twin = sys.clone();
+    for _ in 0..20 {
+        stepper.step(&mut sys, dt);
+    }
+    // Several clones, so that at least one buffer lands at another offset from a cache line.
+    for (k, copy) in copies.iter_mut().enumerate() {
+        let mut state = twin.clone();
+        for _ in 0..20 {
+            copy.step(&mut state, dt);
+        }
+        assert_same(&state, &sys, &format!("clone {k}"));
+    }
+}

@@ -334,7 +334,11 @@ const LINE: usize = 8;
 pub const MAX_CHANNELS: usize = 4;
 
 /// Scratch of one block of rows: the state ring, the spring ring and one row of sums.
-#[derive(Debug, Clone, Default)]
+///
+/// Every step rewrites what it reads, and the padding must stay zero; where the spring rows
+/// start depends on the buffer's address (see [`ring_offset`]), so a clone is a fresh scratch
+/// of the same shape, not a copy of the buffer.
+#[derive(Debug, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
     /// `[slot][direction][channel][axis][LINE + column]`, padded with zeros (see [`padded`]).
@@ -344,6 +348,21 @@ pub struct BlockScratch {
     /// A row of zeros: the spring row of an entry that lies outside the grid.
     zeros: Vec<f64>,
     channels: usize,
+    width: usize,
+}
+
+impl Clone for BlockScratch {
+    fn clone(&self) -> Self {
+        let w = self.width;
+        BlockScratch {
+            state: std::array::from_fn(|_| StateRow::new(w)),
+            springs: vec![0.0; self.springs.len()],
+            sums: vec![vec![0.0; w]; self.sums.len()],
+            zeros: vec![0.0; w],
+            channels: self.channels,
+            width: w,
+        }
+    }
 }
 
 impl BlockScratch {
@@ -356,6 +375,7 @@ impl BlockScratch {
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
             channels,
+            width: w,
         }
     }
 
