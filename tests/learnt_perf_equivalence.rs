@@ -7,7 +7,7 @@
 //! whatever thread computes it.
 
 mod common;
-use common::{assert_same, bits, run};
+use common::{assert_same, bits, run, run_frames};
 
 use glam::DVec3;
 use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame};
@@ -182,4 +182,22 @@ fn stepping_an_unprepared_system_rebuilds_the_layout() {
         simple.step(&mut b, dt);
     }
     assert_same(&a, &b, "averaged after re-layout");
+}
+
+/// Frames of [`Stepper::steps`] (threads kept for a frame) against single steps on one
+/// thread, for the stencil forms of both assemblies.
+#[test]
+fn learnt_frames_of_steps_equal_single_steps_bit_for_bit() {
+    for name in ["warp-cloth-32", "warp-cloth-64"] {
+        let (sys, dt) = moving(name);
+        let m = model(&sys, dt);
+        let sup = run(LearntSuperposed::new(m), sys.clone(), dt, 3 * 7, 1);
+        let avg = run(LearntAveraged::new(m), sys.clone(), dt, 3 * 7, 1);
+        for threads in [1, 2, 4] {
+            let framed = run_frames(LearntSuperposed::new(m), sys.clone(), dt, 3, 7, threads);
+            assert_same(&framed, &sup, &format!("{name} superposed, {threads} threads"));
+            let framed = run_frames(LearntAveraged::new(m), sys.clone(), dt, 3, 7, threads);
+            assert_same(&framed, &avg, &format!("{name} averaged, {threads} threads"));
+        }
+    }
 }

@@ -5,7 +5,7 @@
 //! order whatever thread computes it.
 
 mod common;
-use common::{assert_same, bits, moving_cloth, run};
+use common::{assert_same, bits, moving_cloth, run, run_frames};
 
 use regcloth::scene;
 use regcloth::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
@@ -205,4 +205,46 @@ fn a_stepper_cloned_mid_run_goes_on_bit_for_bit() {
         }
         assert_same(&state, &sys, &format!("clone {k}"));
     }
+}
+
+/// `Stepper::steps` keeps its threads for a frame (a spinning barrier between steps) and must
+/// give the bits of single steps on one thread: with an even and an odd number of substeps
+/// (the state buffers end swapped or not), on grids of one, two and more blocks.
+#[test]
+fn frames_of_steps_equal_single_steps_bit_for_bit_on_any_thread_count() {
+    for name in ["warp-cloth-32", "cloth-37x23", "warp-cloth-64", "rope-10"] {
+        let (sys, dt) = moving_cloth(name);
+        for (frames, substeps) in [(3, 16), (5, 7), (4, 1)] {
+            let single = run(SemiImplicitEuler::default(), sys.clone(), dt, frames * substeps, 1);
+            for threads in [1, 2, 3, 4] {
+                let framed = run_frames(SemiImplicitEuler::default(), sys.clone(), dt, frames, substeps, threads);
+                assert_same(&framed, &single, &format!("{name}, {frames} x {substeps}, {threads} threads"));
+            }
+        }
+    }
+}
+
+/// Two simulations stepping frames at once in one pool: each one's threads wait for the
+/// other's at its barrier, which must run the other's work instead of deadlocking.
+#[test]
+fn two_simulations_stepping_frames_at_once_in_one_pool_both_finish() {
+    let (sys, dt) = moving_cloth("warp-cloth-64");
+    let expected = run(SemiImplicitEuler::default(), sys.clone(), dt, 64, 1);
+    let (done, finished) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let pool = regcloth::experiments::bench::thread_pool(2).unwrap();
+        let frames = |mut system: regcloth::System| {
+            let mut stepper = SemiImplicitEuler::default();
+            stepper.prepare(&system, dt).unwrap();
+            for _ in 0..4 {
+                stepper.steps(&mut system, dt, 16);
+            }
+            system
+        };
+        let (a, b) = pool.install(|| rayon::join(|| frames(sys.clone()), || frames(sys.clone())));
+        done.send((a, b)).unwrap();
+    });
+    let (a, b) = finished.recv_timeout(std::time::Duration::from_secs(120)).expect("both simulations finish");
+    assert_same(&a, &expected, "first simulation");
+    assert_same(&b, &expected, "second simulation");
 }

@@ -2,13 +2,16 @@
 //!
 //! A [`Case`] is a scene, a [`Method`] and a thread count. [`run_case`] builds the scene,
 //! builds a dedicated rayon pool of that many threads and, inside it (`pool.install`), warms
-//! the stepper up, picks how many steps one sample times so that a sample lasts at least
+//! the stepper up, picks how many frames one sample times so that a sample lasts at least
 //! [`Timing::min_sample_ms`], and times [`Timing::samples`] samples with
 //! [`std::time::Instant`]. The result is the **median** ms per step over the samples, with
 //! the minimum and every sample kept.
 //!
-//! Only `Stepper::step` is timed: no divergence guard, no recording. A result also says
-//! whether the state was still finite at the end, so a diverging (meaningless) timing shows.
+//! A frame is the scene's substeps in one `Stepper::steps` call, as a user steps a frame
+//! (and as Warp's benchmark launches a frame's substeps): a threaded stepper keeps its
+//! threads for the whole frame. Only the steps are timed: no divergence guard, no recording.
+//! A result also says whether the state was still finite at the end, so a diverging
+//! (meaningless) timing shows.
 //!
 //! * `ms_per_frame = ms_per_step × substeps` (the scene's substeps: 16 for the Warp scenes,
 //!   which is how Warp's `benchmark_cloth.py` reports its time);
@@ -248,23 +251,27 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     let (samples, steps_per_sample, strategy) = pool.install(|| -> Result<Timed> {
         stepper.prepare(&system, dt)?;
         let strategy = stepper.strategy().map(|s| s.name());
-        // Warm-up: caches, page faults, thread wake-up, and a first estimate of a step.
+        // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
+        // threaded stepper keeps its threads for a frame ([`Stepper::steps`]).
+        let substeps = spec.substeps.max(1);
+        // Warm-up: caches, page faults, thread wake-up, and a first estimate of a frame.
         let start = Instant::now();
-        let mut steps = 0usize;
+        let mut frames = 0usize;
         loop {
-            stepper.step(&mut system, dt);
-            steps += 1;
+            stepper.steps(&mut system, dt, substeps);
+            frames += 1;
             if start.elapsed().as_secs_f64() * 1e3 >= timing.warmup_ms {
                 break;
             }
         }
-        let per_step_ms = start.elapsed().as_secs_f64() * 1e3 / steps as f64;
-        let steps_per_sample = ((timing.min_sample_ms / per_step_ms).ceil() as usize).max(1);
+        let per_frame_ms = start.elapsed().as_secs_f64() * 1e3 / frames as f64;
+        let frames_per_sample = ((timing.min_sample_ms / per_frame_ms).ceil() as usize).max(1);
+        let steps_per_sample = frames_per_sample * substeps;
         let mut samples = Vec::with_capacity(timing.samples);
         for _ in 0..timing.samples {
             let t = Instant::now();
-            for _ in 0..steps_per_sample {
-                stepper.step(&mut system, dt);
+            for _ in 0..frames_per_sample {
+                stepper.steps(&mut system, dt, substeps);
             }
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }

@@ -51,9 +51,15 @@ pub const MAX_COL_OFFSET: usize = 2;
 const RING: usize = MAX_ROW_OFFSET + 1;
 /// Smallest block of rows a parallel task takes.
 pub const MIN_BLOCK_ROWS: usize = 8;
-/// Smallest block of particles a parallel task takes: below it a step is a few microseconds,
-/// and waking a second thread costs more than it saves (measured on warp-cloth-32).
-pub const MIN_BLOCK_PARTICLES: usize = 2048;
+/// Smallest block of particles a thread takes. Between the steps of
+/// [`StencilRunner::steps`] the threads spin, so a block of a few hundred particles (a few
+/// microseconds) still pays for its thread: on warp-cloth-32, two blocks on two threads
+/// measured 1.4× faster than one.
+pub const MIN_BLOCK_PARTICLES: usize = 512;
+/// Smallest block of particles for which a single [`StencilRunner::step`] runs its blocks on
+/// rayon: a step wakes the pool's threads, which costs more than a smaller block's work
+/// (measured on warp-cloth-32); below it the step runs the whole grid as one block.
+pub const MIN_PARALLEL_STEP_PARTICLES: usize = 2048;
 
 /// One spring offset of the stencil: the spring from site `(r, c)` to `(r + dr, c + dc)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -455,12 +461,11 @@ impl StencilRunner {
         let stencil = &self.stencil;
         let sys = &*system;
         let rows = self.block_rows;
-        if self.blocks.len() == 1 {
+        if self.blocks.len() == 1 || rows * stencil.width < MIN_PARALLEL_STEP_PARTICLES {
+            // One block of every row, in the first block's scratch (no halo to recompute).
             let (x, v) = (&mut self.next_position, &mut self.next_velocity);
             step_block(isa, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
         } else {
-            // (Dealing blocks to threads by index with `rayon::broadcast`, to keep a block's rows
-            // in one core's cache, measured no faster than this on the VM, A/B in one session.)
             let chunk = rows * stencil.width;
             self.next_position
                 .par_chunks_mut(chunk)
@@ -471,6 +476,171 @@ impl StencilRunner {
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
         std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+    }
+}
+
+impl StencilRunner {
+    /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`].
+    ///
+    /// With more than one block, block `b` runs on thread `b` of the rayon pool for all `n`
+    /// steps (one `rayon::broadcast`), and the threads meet at a spinning barrier between
+    /// steps, where thread 0 swaps the state buffers. A rayon job per block and step would wake
+    /// a sleeping worker at every step, which on a virtual machine costs as much as a small
+    /// grid's step; threads that spin between steps are ready at once.
+    pub fn steps<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64, n: usize) {
+        let count = self.blocks.len();
+        if count == 1 || n < 2 || count > rayon::current_num_threads() {
+            for _ in 0..n {
+                self.step(isa, method, system, dt);
+            }
+            return;
+        }
+        let shared = SharedState {
+            system,
+            next_position: &mut self.next_position,
+            next_velocity: &mut self.next_velocity,
+            blocks: self.blocks.as_mut_ptr(),
+        };
+        let (stencil, rows) = (&self.stencil, self.block_rows);
+        let barrier = SpinBarrier::new(count);
+        rayon::broadcast(|ctx| {
+            let b = ctx.index();
+            if b >= count {
+                return;
+            }
+            // A thread that panics releases the others instead of leaving them spinning.
+            let _guard = barrier.poison_on_unwind();
+            // SAFETY: thread `b` alone takes block `b`.
+            let scratch = unsafe { shared.scratch(b) };
+            for _ in 0..n {
+                // SAFETY: between barriers every thread reads the state and writes only its own
+                // rows of the next-state buffers; the swap runs on one thread while the others
+                // wait at the second barrier (see `SharedState`).
+                let (sys, x, v) = unsafe { shared.block(b, rows * stencil.width) };
+                step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch);
+                barrier.wait();
+                if b == 0 {
+                    // SAFETY: every other thread is between the two barriers.
+                    unsafe { shared.swap() };
+                }
+                barrier.wait();
+            }
+        });
+    }
+}
+
+/// The state and next-state buffers, shared by the threads of [`StencilRunner::steps`].
+///
+/// Between two barriers every thread holds a shared reference to the system and a mutable
+/// reference to its own block's rows of the next-state buffers (disjoint); one thread alone
+/// swaps the buffers while the others wait. Nothing else touches them.
+struct SharedState {
+    system: *mut System,
+    next_position: *mut Vec<DVec3>,
+    next_velocity: *mut Vec<DVec3>,
+    blocks: *mut BlockScratch,
+}
+
+// SAFETY: see the type's docs; access is ordered by the barrier.
+unsafe impl Sync for SharedState {}
+
+impl SharedState {
+    /// The scratch of block `b`.
+    ///
+    /// # Safety
+    /// One thread per block, and `b` less than the number of blocks.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn scratch(&self, b: usize) -> &mut BlockScratch {
+        // SAFETY: the caller's contract.
+        unsafe { &mut *self.blocks.add(b) }
+    }
+
+    /// The system and rows `b·len .. (b + 1)·len` of the next-state buffers.
+    ///
+    /// # Safety
+    /// No thread may swap the buffers, or hold the same block, while the references live.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn block(&self, b: usize, len: usize) -> (&System, &mut [DVec3], &mut [DVec3]) {
+        // SAFETY: the caller's contract; the rows of different blocks are disjoint.
+        unsafe {
+            let (x, v) = (&mut *self.next_position, &mut *self.next_velocity);
+            let start = (b * len).min(x.len());
+            let end = ((b + 1) * len).min(x.len());
+            let x = std::slice::from_raw_parts_mut(x.as_mut_ptr().add(start), end - start);
+            let v = std::slice::from_raw_parts_mut(v.as_mut_ptr().add(start), end - start);
+            (&*self.system, x, v)
+        }
+    }
+
+    /// Makes the next state the state.
+    ///
+    /// # Safety
+    /// No other thread may hold a reference from [`SharedState::block`].
+    unsafe fn swap(&self) {
+        // SAFETY: the caller's contract.
+        unsafe {
+            let ps = &mut (*self.system).particles;
+            std::ptr::swap(&mut ps.position, self.next_position);
+            std::ptr::swap(&mut ps.velocity, self.next_velocity);
+        }
+    }
+}
+
+/// A barrier for a few threads that each own a core: waiters spin, then run other rayon jobs
+/// or yield to the OS (in case the threads outnumber the cores, or two barriers share a pool).
+/// A thread that unwinds poisons it, and every waiter panics.
+struct SpinBarrier {
+    threads: usize,
+    arrived: std::sync::atomic::AtomicUsize,
+    generation: std::sync::atomic::AtomicUsize,
+    poisoned: std::sync::atomic::AtomicBool,
+}
+
+impl SpinBarrier {
+    fn new(threads: usize) -> Self {
+        use std::sync::atomic::{AtomicBool, AtomicUsize};
+        SpinBarrier {
+            threads,
+            arrived: AtomicUsize::new(0),
+            generation: AtomicUsize::new(0),
+            poisoned: AtomicBool::new(false),
+        }
+    }
+
+    /// Waits until every thread has called `wait` as many times as this one.
+    fn wait(&self) {
+        use std::sync::atomic::Ordering::{AcqRel, Acquire, Relaxed, Release};
+        let generation = self.generation.load(Acquire);
+        if self.arrived.fetch_add(1, AcqRel) + 1 == self.threads {
+            self.arrived.store(0, Relaxed);
+            self.generation.fetch_add(1, Release);
+            return;
+        }
+        let mut spins = 0u32;
+        while self.generation.load(Acquire) == generation {
+            assert!(!self.poisoned.load(Relaxed), "another thread of the step panicked");
+            spins = spins.saturating_add(1);
+            if spins < 1 << 12 {
+                std::hint::spin_loop();
+            } else if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                // Nothing of rayon's to run here (a job run here lets a pool whose threads all
+                // wait in other barriers make progress): let the OS run another thread.
+                std::thread::yield_now();
+            }
+        }
+    }
+
+    /// A guard that poisons the barrier if its thread unwinds.
+    fn poison_on_unwind(&self) -> impl Drop + '_ {
+        struct Guard<'a>(&'a SpinBarrier);
+        impl Drop for Guard<'_> {
+            fn drop(&mut self) {
+                if std::thread::panicking() {
+                    self.0.poisoned.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        }
+        Guard(self)
     }
 }
 
@@ -813,7 +983,8 @@ mod tests {
             assert!(rows * count >= h && rows * (count - 1) < h, "{w}x{h}: {rows} x {count}");
             assert!(count == 1 || rows * w >= MIN_BLOCK_PARTICLES, "{w}x{h}: blocks of {rows} rows");
         }
-        assert_eq!(blocks(32, 32, 2).1, 1, "a 32² cloth is one block");
+        assert_eq!(blocks(32, 32, 2), (16, 2), "a 32² cloth is two blocks of 512 particles");
+        assert_eq!(blocks(16, 16, 2).1, 1, "a 16² cloth is one block");
         assert_eq!(blocks(128, 128, 2), (64, 2));
     }
 }

@@ -294,6 +294,21 @@ impl<M: SpringModel> Stepper for LearntAveraged<M> {
             _ => self.step_per_particle(system),
         }
     }
+
+    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+        if !self.fits(system) {
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        if let Some(st) = &mut self.stencil {
+            let method = AveragedRows { model: &self.model, frames: &st.frames, inv_valence: &st.inv_valence };
+            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
+            st.runner.steps(isa, &method, system, dt, n);
+            return;
+        }
+        for _ in 0..n {
+            self.step(system, dt);
+        }
+    }
 }
 
 /// The simple averaged stepper: a serial external step, [`averaged_increment`] per particle

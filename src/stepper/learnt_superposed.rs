@@ -276,6 +276,22 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
             _ => self.step_per_particle(system, dt),
         }
     }
+
+    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+        if !self.fits(system) {
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        if let Some((runner, frames)) = &mut self.stencil {
+            let frame = self.model.frame();
+            let method = SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass };
+            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
+            runner.steps(isa, &method, system, dt, n);
+            return;
+        }
+        for _ in 0..n {
+            self.step(system, dt);
+        }
+    }
 }
 
 /// The simple superposed stepper: [`superposed_increment`] per particle into two buffers,

@@ -46,6 +46,15 @@ pub trait Stepper: Send {
     /// Advances `system` by `dt`. Pinned particles (inverse mass zero) never move.
     fn step(&mut self, system: &mut System, dt: f64);
 
+    /// Advances `system` by `n` steps of `dt`: the same bits as `n` calls of
+    /// [`Stepper::step`]. Steppers that run on several threads keep them for all `n` steps
+    /// (a frame's substeps, say) instead of waking them at every step.
+    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+        for _ in 0..n {
+            self.step(system, dt);
+        }
+    }
+
     /// How `prepare` chose to run the step, for steppers that choose ([`Strategy`]); `None`
     /// for the others and before `prepare`.
     fn strategy(&self) -> Option<Strategy> {

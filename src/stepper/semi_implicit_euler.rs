@@ -223,6 +223,19 @@ impl Stepper for SemiImplicitEuler {
             _ => self.step_per_particle(system, dt),
         }
     }
+
+    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+        if !self.fits(system) {
+            self.prepare_layout(system).expect("the system's springs fit the fast layout");
+        }
+        if let (Some(Strategy::Stencil), Some((runner, method))) = (self.chosen, self.stencil.as_mut()) {
+            runner.steps(self.layout.isa, &*method, system, dt, n);
+            return;
+        }
+        for _ in 0..n {
+            self.step(system, dt);
+        }
+    }
 }
 
 impl SemiImplicitEuler {

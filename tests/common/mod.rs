@@ -43,3 +43,23 @@ pub fn assert_same(a: &System, b: &System, what: &str) {
     assert_eq!(bits(&a.particles.position), bits(&b.particles.position), "{what}: positions differ");
     assert_eq!(bits(&a.particles.velocity), bits(&b.particles.velocity), "{what}: velocities differ");
 }
+
+/// `frames` frames of `substeps` steps each through [`Stepper::steps`], in a dedicated pool of
+/// `threads` threads.
+pub fn run_frames(
+    mut stepper: impl Stepper,
+    mut sys: System,
+    dt: f64,
+    frames: usize,
+    substeps: usize,
+    threads: usize,
+) -> System {
+    let pool = thread_pool(threads).unwrap();
+    pool.install(|| {
+        stepper.prepare(&sys, dt).unwrap();
+        for _ in 0..frames {
+            stepper.steps(&mut sys, dt, substeps);
+        }
+    });
+    sys
+}
