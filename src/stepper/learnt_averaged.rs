@@ -462,16 +462,18 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     ) {
         let f = self.frames[direction];
         grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
-            // One frame for both ends: from the end, `d` and `u` are negated exactly.
+            // One frame for both ends: from the end, `d` and `u` are negated exactly, so its
+            // velocity along the spring is `σ v_b·(−u) = −(σ v_b·u)` and its terms
+            // `σ⁻¹Δ (−u) = −(σ⁻¹Δ u)`: the gather subtracts `σ⁻¹Δ u`. Both are exact, and save
+            // the negations.
             let d = xa - xb;
             let len = d.length();
             let u = d * (1.0 / len);
             let e = f.scale * (len - f.rest_length);
             let [de, dvel] = self.model.predict(e, f.scale * va.dot(u));
             let (s, t) = ((f.unscale * de) * u, (f.unscale * dvel) * u);
-            let u_end = -u;
-            let [de, dvel] = self.model.predict(e, f.scale * vb.dot(u_end));
-            let (p, q) = (-((f.unscale * de) * u_end), -((f.unscale * dvel) * u_end));
+            let [de, dvel] = self.model.predict(e, -(f.scale * vb.dot(u)));
+            let (p, q) = ((f.unscale * de) * u, (f.unscale * dvel) * u);
             [s.x, s.y, s.z, t.x, t.y, t.z, p.x, p.y, p.z, q.x, q.y, q.z]
         });
     }
