@@ -1,8 +1,10 @@
-//! Criterion benchmarks of one step: `cargo bench --bench step` (full), or
+//! Criterion benchmarks of one step and of one frame: `cargo bench --bench step` (full), or
 //! `cargo bench --bench step -- --test` (each benchmark once: what CI runs).
 //!
-//! Benchmark ids are `step/<scene>/<method>/<threads>t`. Each runs in a dedicated rayon pool of
-//! that many threads. `regcloth bench` covers the same cases plus the 512² and 1024² cloths,
+//! Benchmark ids are `step/<scene>/<method>/<threads>t` (one `Stepper::step`) and
+//! `frame/<scene>/<method>/<threads>t` (one `Stepper::steps` call of the scene's 16 substeps,
+//! which keeps its threads for the frame). Each runs in a dedicated rayon pool of that many
+//! threads. `regcloth bench` covers the same cases plus the 512² and 1024² cloths,
 //! with a table and JSON output.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -36,5 +38,30 @@ fn step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, step);
+fn frame(c: &mut Criterion) {
+    let mut group = c.benchmark_group("frame");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    let mut threads = vec![1, all_threads()];
+    threads.dedup();
+    for name in ["warp-cloth-64", "warp-cloth-128"] {
+        let spec = scene::load(name).expect("built-in scene");
+        let system = spec.build().expect("valid scene");
+        group.throughput(Throughput::Elements((system.springs.len() * spec.substeps) as u64));
+        for method in [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed] {
+            for &t in &threads {
+                let pool = thread_pool(t).expect("thread pool");
+                let mut sys = system.clone();
+                let mut stepper = method.stepper(&spec, &sys).expect("stepper");
+                stepper.prepare(&sys, spec.dt).expect("prepare");
+                let id = BenchmarkId::new(format!("{name}/{}", method.name()), format!("{t}t"));
+                group.bench_function(id, |b| {
+                    pool.install(|| b.iter(|| stepper.steps(&mut sys, spec.dt, spec.substeps)))
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step, frame);
 criterion_main!(benches);
