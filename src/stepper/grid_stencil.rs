@@ -194,6 +194,24 @@ impl GridStencil {
     }
 }
 
+/// The positions and velocities a step reads (the system's, or the other state buffer of
+/// [`StencilRunner::steps`]).
+#[derive(Debug, Clone, Copy)]
+pub struct State<'a> {
+    /// Positions, m.
+    pub position: &'a [DVec3],
+    /// Velocities, m/s.
+    pub velocity: &'a [DVec3],
+}
+
+impl<'a> State<'a> {
+    /// The state of `system`.
+    #[must_use]
+    pub fn of(system: &'a System) -> Self {
+        State { position: &system.particles.position, velocity: &system.particles.velocity }
+    }
+}
+
 /// One grid row, structure of arrays: positions and velocities per axis.
 #[derive(Debug, Clone, Default)]
 pub struct StateRow {
@@ -209,11 +227,10 @@ impl StateRow {
         StateRow { x: axes(), v: axes() }
     }
 
-    /// Copies row `r` of `system`'s state in.
+    /// Copies row `r` of `state` in.
     #[inline(always)]
-    pub fn load(&mut self, system: &System, r: usize, w: usize) {
-        let ps = &system.particles;
-        let (x, v) = (&ps.position[r * w..][..w], &ps.velocity[r * w..][..w]);
+    pub fn load(&mut self, state: State<'_>, r: usize, w: usize) {
+        let (x, v) = (&state.position[r * w..][..w], &state.velocity[r * w..][..w]);
         let [rx, ry, rz] = &mut self.x;
         let [rvx, rvy, rvz] = &mut self.v;
         let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
@@ -248,10 +265,11 @@ pub trait RowMethod: Sync {
     /// Vector sums per particle.
     fn sums(&self) -> usize;
 
-    /// Stage 1: row `r` of `system` into `row` (default: a copy of the state).
+    /// Stage 1: row `r` of `state` into `row` (default: a copy). `system` gives everything
+    /// else (masses, pins, forces); its own positions and velocities are not to be read.
     #[inline(always)]
-    fn load_row(&self, system: &System, _dt: f64, r: usize, w: usize, row: &mut StateRow) {
-        row.load(system, r, w);
+    fn load_row(&self, _system: &System, state: State<'_>, _dt: f64, r: usize, w: usize, row: &mut StateRow) {
+        row.load(state, r, w);
     }
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
@@ -464,7 +482,7 @@ impl StencilRunner {
         if self.blocks.len() == 1 || rows * stencil.width < MIN_PARALLEL_STEP_PARTICLES {
             // One block of every row, in the first block's scratch (no halo to recompute).
             let (x, v) = (&mut self.next_position, &mut self.next_velocity);
-            step_block(isa, stencil, method, sys, dt, 0, x, v, &mut self.blocks[0]);
+            step_block(isa, stencil, method, sys, State::of(sys), dt, 0, x, v, &mut self.blocks[0]);
         } else {
             let chunk = rows * stencil.width;
             self.next_position
@@ -472,7 +490,9 @@ impl StencilRunner {
                 .zip(self.next_velocity.par_chunks_mut(chunk))
                 .zip(self.blocks.par_iter_mut())
                 .enumerate()
-                .for_each(|(b, ((x, v), scratch))| step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch));
+                .for_each(|(b, ((x, v), scratch))| {
+                    step_block(isa, stencil, method, sys, State::of(sys), dt, b * rows, x, v, scratch);
+                });
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
         std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
@@ -483,10 +503,11 @@ impl StencilRunner {
     /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`].
     ///
     /// With more than one block, block `b` runs on thread `b` of the rayon pool for all `n`
-    /// steps (one `rayon::broadcast`), and the threads meet at a spinning barrier between
-    /// steps, where thread 0 swaps the state buffers. A rayon job per block and step would wake
-    /// a sleeping worker at every step, which on a virtual machine costs as much as a small
-    /// grid's step; threads that spin between steps are ready at once.
+    /// steps (one `rayon::broadcast`): step `k` reads one state buffer and writes the other,
+    /// and the threads meet at a spinning barrier before the next step reads what this one
+    /// wrote. A rayon job per block and step would wake a sleeping worker at every step, which
+    /// on a virtual machine costs as much as a small grid's step; threads that spin between
+    /// steps are ready at once.
     pub fn steps<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64, n: usize) {
         let count = self.blocks.len();
         if count == 1 || n < 2 || count > rayon::current_num_threads() {
@@ -495,93 +516,102 @@ impl StencilRunner {
             }
             return;
         }
-        let shared = SharedState {
-            system,
-            next_position: &mut self.next_position,
-            next_velocity: &mut self.next_velocity,
-            blocks: self.blocks.as_mut_ptr(),
-        };
-        let (stencil, rows) = (&self.stencil, self.block_rows);
-        let barrier = SpinBarrier::new(count);
-        rayon::broadcast(|ctx| {
-            let b = ctx.index();
-            if b >= count {
-                return;
-            }
-            // A thread that panics releases the others instead of leaving them spinning.
-            let _guard = barrier.poison_on_unwind();
-            // SAFETY: thread `b` alone takes block `b`.
-            let scratch = unsafe { shared.scratch(b) };
-            for _ in 0..n {
-                // SAFETY: between barriers every thread reads the state and writes only its own
-                // rows of the next-state buffers; the swap runs on one thread while the others
-                // wait at the second barrier (see `SharedState`).
-                let (sys, x, v) = unsafe { shared.block(b, rows * stencil.width) };
-                step_block(isa, stencil, method, sys, dt, b * rows, x, v, scratch);
-                barrier.wait();
-                if b == 0 {
-                    // SAFETY: every other thread is between the two barriers.
-                    unsafe { shared.swap() };
+        // The two state buffers, out of the system while the threads run: they read its
+        // masses, pins and forces, never its positions and velocities.
+        let mut buffers = [
+            (std::mem::take(&mut system.particles.position), std::mem::take(&mut system.particles.velocity)),
+            (std::mem::take(&mut self.next_position), std::mem::take(&mut self.next_velocity)),
+        ];
+        {
+            let shared = SharedBuffers::new(&mut buffers, &mut self.blocks);
+            let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
+            let barrier = SpinBarrier::new(count);
+            rayon::broadcast(|ctx| {
+                let b = ctx.index();
+                if b >= count {
+                    return;
                 }
-                barrier.wait();
-            }
-        });
+                // A thread that panics releases the others instead of leaving them spinning.
+                let _guard = barrier.poison_on_unwind();
+                // SAFETY: thread `b` alone takes block `b`.
+                let scratch = unsafe { shared.scratch(b) };
+                for k in 0..n {
+                    // SAFETY: in step `k` every thread reads buffer `k % 2` and writes only its
+                    // own rows of the other; the barrier ends the step for all of them.
+                    let (state, x, v) = unsafe { shared.step(k, b, rows * stencil.width) };
+                    step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch);
+                    barrier.wait();
+                }
+            });
+        }
+        let [(x0, v0), (x1, v1)] = buffers;
+        let ((x, v), (next_x, next_v)) = if n % 2 == 0 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
+        (system.particles.position, system.particles.velocity) = (x, v);
+        (self.next_position, self.next_velocity) = (next_x, next_v);
     }
 }
 
-/// The state and next-state buffers, shared by the threads of [`StencilRunner::steps`].
+/// The two state buffers and the block scratch, shared by the threads of
+/// [`StencilRunner::steps`].
 ///
-/// Between two barriers every thread holds a shared reference to the system and a mutable
-/// reference to its own block's rows of the next-state buffers (disjoint); one thread alone
-/// swaps the buffers while the others wait. Nothing else touches them.
-struct SharedState {
-    system: *mut System,
-    next_position: *mut Vec<DVec3>,
-    next_velocity: *mut Vec<DVec3>,
+/// In step `k` every thread reads buffer `k % 2` (shared) and writes its own block's rows of
+/// the other (disjoint), and uses its own block's scratch; a barrier separates the steps.
+struct SharedBuffers {
+    position: [*mut DVec3; 2],
+    velocity: [*mut DVec3; 2],
+    len: usize,
     blocks: *mut BlockScratch,
+    count: usize,
 }
 
 // SAFETY: see the type's docs; access is ordered by the barrier.
-unsafe impl Sync for SharedState {}
+unsafe impl Sync for SharedBuffers {}
 
-impl SharedState {
-    /// The scratch of block `b`.
-    ///
-    /// # Safety
-    /// One thread per block, and `b` less than the number of blocks.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn scratch(&self, b: usize) -> &mut BlockScratch {
-        // SAFETY: the caller's contract.
-        unsafe { &mut *self.blocks.add(b) }
-    }
-
-    /// The system and rows `b·len .. (b + 1)·len` of the next-state buffers.
-    ///
-    /// # Safety
-    /// No thread may swap the buffers, or hold the same block, while the references live.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn block(&self, b: usize, len: usize) -> (&System, &mut [DVec3], &mut [DVec3]) {
-        // SAFETY: the caller's contract; the rows of different blocks are disjoint.
-        unsafe {
-            let (x, v) = (&mut *self.next_position, &mut *self.next_velocity);
-            let start = (b * len).min(x.len());
-            let end = ((b + 1) * len).min(x.len());
-            let x = std::slice::from_raw_parts_mut(x.as_mut_ptr().add(start), end - start);
-            let v = std::slice::from_raw_parts_mut(v.as_mut_ptr().add(start), end - start);
-            (&*self.system, x, v)
+impl SharedBuffers {
+    fn new(buffers: &mut [(Vec<DVec3>, Vec<DVec3>); 2], blocks: &mut [BlockScratch]) -> Self {
+        let len = buffers[0].0.len();
+        assert!(buffers.iter().all(|(x, v)| x.len() == len && v.len() == len), "state buffers of one length");
+        let [(x0, v0), (x1, v1)] = buffers;
+        SharedBuffers {
+            position: [x0.as_mut_ptr(), x1.as_mut_ptr()],
+            velocity: [v0.as_mut_ptr(), v1.as_mut_ptr()],
+            len,
+            blocks: blocks.as_mut_ptr(),
+            count: blocks.len(),
         }
     }
 
-    /// Makes the next state the state.
+    /// The scratch of block `b`.
     ///
     /// # Safety
-    /// No other thread may hold a reference from [`SharedState::block`].
-    unsafe fn swap(&self) {
-        // SAFETY: the caller's contract.
+    /// One thread per block.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn scratch(&self, b: usize) -> &mut BlockScratch {
+        assert!(b < self.count, "block {b} of {}", self.count);
+        // SAFETY: in bounds; the caller's contract makes it exclusive.
+        unsafe { &mut *self.blocks.add(b) }
+    }
+
+    /// Step `k` of block `b` (blocks of `block_len` particles): the state it reads and its rows
+    /// of the next state.
+    ///
+    /// # Safety
+    /// Every thread in step `k` at once, each with its own `b`, and no thread in another step.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn step(&self, k: usize, b: usize, block_len: usize) -> (State<'_>, &mut [DVec3], &mut [DVec3]) {
+        let (read, write) = (k % 2, (k + 1) % 2);
+        let start = (b * block_len).min(self.len);
+        let end = ((b + 1) * block_len).min(self.len);
+        // SAFETY: the buffers live as long as `self` is used (`steps`); the read buffer is only
+        // read in this step, and the rows written are this block's alone.
         unsafe {
-            let ps = &mut (*self.system).particles;
-            std::ptr::swap(&mut ps.position, self.next_position);
-            std::ptr::swap(&mut ps.velocity, self.next_velocity);
+            let state = State {
+                position: std::slice::from_raw_parts(self.position[read], self.len),
+                velocity: std::slice::from_raw_parts(self.velocity[read], self.len),
+            };
+            let x = std::slice::from_raw_parts_mut(self.position[write].add(start), end - start);
+            let v = std::slice::from_raw_parts_mut(self.velocity[write].add(start), end - start);
+            (state, x, v)
         }
     }
 }
@@ -675,8 +705,8 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
     (rows, height.div_ceil(rows).max(1))
 }
 
-/// Steps rows `first_row..first_row + next_x.len() / width` of `system` by `dt` with
-/// `method`, into `next_x` and `next_v`. Reads only the old state of `system`.
+/// Steps rows `first_row..first_row + next_x.len() / width` of `state` by `dt` with
+/// `method`, into `next_x` and `next_v`.
 ///
 /// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
 /// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
@@ -688,6 +718,7 @@ fn step_block<K: RowMethod>(
     stencil: &GridStencil,
     method: &K,
     system: &System,
+    state: State<'_>,
     dt: f64,
     first_row: usize,
     next_x: &mut [DVec3],
@@ -699,7 +730,7 @@ fn step_block<K: RowMethod>(
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     for r in halo..(halo + RING).min(h) {
-        wide.load_row(method, system, dt, r, w, &mut scratch.state[r % RING]);
+        wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING]);
     }
     for r in halo..end_row {
         wide.spring_rows(stencil, method, r, scratch);
@@ -710,7 +741,7 @@ fn step_block<K: RowMethod>(
             wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
         }
         if r + RING < h {
-            wide.load_row(method, system, dt, r + RING, w, &mut scratch.state[r % RING]);
+            wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING]);
         }
     }
 }
@@ -762,15 +793,23 @@ macro_rules! stage {
     };
 }
 
-stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow));
+stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 /// Stage 1: row `r` of the state, as `method` loads it.
 #[inline(always)]
-fn load_row<K: RowMethod>(method: &K, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow) {
-    method.load_row(system, dt, r, w, row);
+fn load_row<K: RowMethod>(
+    method: &K,
+    system: &System,
+    state: State<'_>,
+    dt: f64,
+    r: usize,
+    w: usize,
+    row: &mut StateRow,
+) {
+    method.load_row(system, state, dt, r, w, row);
 }
 
 /// Stage 4: the next state of row `r`, as `method` updates it.
