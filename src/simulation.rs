@@ -93,6 +93,10 @@ impl DivergenceGuard {
         }
         let sp = &system.springs;
         let ratio2 = self.max_stretch_ratio * self.max_stretch_ratio;
+        if ratio2 == f64::INFINITY {
+            // No finite length exceeds it, and every position is finite here.
+            return None;
+        }
         let too_long = |s: usize| {
             let l = sp.rest_length[s];
             ps.position[sp.i[s] as usize].distance_squared(ps.position[sp.j[s] as usize]) > ratio2 * l * l

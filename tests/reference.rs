@@ -499,3 +499,18 @@ fn particles_that_come_to_coincide_are_reported_not_silent() {
     assert_eq!(d.reason, DivergenceReason::NonFinite);
     assert_eq!(d.step, 2, "they meet after step 2; step 3 computes the NaN force");
 }
+
+/// An infinite stretch bound skips the stretch pass (the CLI's `--max-stretch inf`), and still
+/// catches non-finite positions in the particle pass.
+#[test]
+fn an_infinite_stretch_bound_never_fails_but_non_finite_still_does() {
+    let spec = scene::builtin::rope(3);
+    let mut sys = spec.build().unwrap();
+    sys.particles.position[2].y -= 1e6;
+    let finite = DivergenceGuard::default();
+    assert!(matches!(finite.check(&sys, 0).unwrap().reason, DivergenceReason::Stretch { .. }));
+    let off = DivergenceGuard { max_stretch_ratio: f64::INFINITY, ..DivergenceGuard::default() };
+    assert_eq!(off.check(&sys, 0), None);
+    sys.particles.position[1].x = f64::NAN;
+    assert_eq!(off.check(&sys, 3).unwrap().reason, DivergenceReason::NonFinite);
+}
