@@ -61,6 +61,11 @@ pub const MIN_BLOCK_PARTICLES: usize = 512;
 /// (measured on warp-cloth-32); below it the step runs the whole grid as one block.
 pub const MIN_PARALLEL_STEP_PARTICLES: usize = 2048;
 
+/// Smallest pair of state buffers (current and next) whose next state is streamed to memory
+/// with non-temporal stores: larger than the caches, where the next step reads it from memory
+/// anyway. Below, the next state stays in cache for the next step's loads.
+pub const STREAM_MIN_BYTES: usize = 64 << 20;
+
 /// One spring offset of the stencil: the spring from site `(r, c)` to `(r + dr, c + dc)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Direction {
@@ -373,6 +378,11 @@ pub struct BlockScratch {
     zeros: Vec<f64>,
     channels: usize,
     width: usize,
+    /// Whether the next state is written through `out_x`, `out_v` and streamed to memory.
+    stream: bool,
+    /// A row of the next state, before it is streamed.
+    out_x: Vec<DVec3>,
+    out_v: Vec<DVec3>,
 }
 
 impl Clone for BlockScratch {
@@ -385,6 +395,9 @@ impl Clone for BlockScratch {
             zeros: vec![0.0; w],
             channels: self.channels,
             width: w,
+            stream: self.stream,
+            out_x: vec![DVec3::ZERO; w],
+            out_v: vec![DVec3::ZERO; w],
         }
     }
 }
@@ -392,7 +405,11 @@ impl Clone for BlockScratch {
 impl BlockScratch {
     fn new(stencil: &GridStencil, channels: usize, sums: usize) -> Self {
         let w = stencil.width;
+        let state_bytes = 2 * stencil.width * stencil.height * std::mem::size_of::<[DVec3; 2]>();
         BlockScratch {
+            stream: state_bytes >= STREAM_MIN_BYTES,
+            out_x: vec![DVec3::ZERO; w],
+            out_v: vec![DVec3::ZERO; w],
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
             // One cache line of slack, so that every row can start on a line (see `at`).
             springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w) + LINE],
@@ -456,6 +473,15 @@ impl StencilRunner {
             next_position: vec![DVec3::ZERO; system.len()],
             next_velocity: vec![DVec3::ZERO; system.len()],
             stencil,
+        }
+    }
+
+    /// Streams the next state to memory or not, whatever the grid's size (tests: the streamed
+    /// path on a small grid).
+    #[cfg(test)]
+    pub(crate) fn set_streaming(&mut self, on: bool) {
+        for block in &mut self.blocks {
+            block.stream = on;
         }
     }
 
@@ -738,11 +764,65 @@ fn step_block<K: RowMethod>(
             wide.gather_row(stencil, method, r, scratch);
             let row = (r - first_row) * w;
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
-            wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
+            if scratch.stream {
+                let (ox, ov) = (&mut scratch.out_x, &mut scratch.out_v);
+                wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, ox, ov);
+                stream_copy(ox, x);
+                stream_copy(ov, v);
+            } else {
+                wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
+            }
         }
         if r + RING < h {
             wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING]);
         }
+    }
+    if scratch.stream {
+        stream_fence();
+    }
+}
+
+/// Copies `src` into `dst` with non-temporal stores where the CPU has them: the next state of
+/// a grid larger than the caches goes straight to memory, without first reading the lines it
+/// overwrites (a third of a large step's traffic). Bit-exact: a copy.
+#[inline(never)]
+fn stream_copy(src: &[DVec3], dst: &mut [DVec3]) {
+    assert_eq!(src.len(), dst.len(), "rows of one length");
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_mm_loadu_pd, _mm_stream_pd};
+        let n = src.len() * 3;
+        // SAFETY: `DVec3` is `repr(C)` of three `f64`s, so each slice is `3 × len` of them;
+        // every access below is inside `0..n`, and `_mm_stream_pd` gets 16-byte aligned
+        // addresses (the head is copied plainly up to the first one).
+        unsafe {
+            let (s, d) = (src.as_ptr().cast::<f64>(), dst.as_mut_ptr().cast::<f64>());
+            let mut k = 0;
+            while k < n && d.add(k) as usize % 16 != 0 {
+                *d.add(k) = *s.add(k);
+                k += 1;
+            }
+            while k + 2 <= n {
+                _mm_stream_pd(d.add(k), _mm_loadu_pd(s.add(k)));
+                k += 2;
+            }
+            while k < n {
+                *d.add(k) = *s.add(k);
+                k += 1;
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    dst.copy_from_slice(src);
+}
+
+/// Orders the non-temporal stores of [`stream_copy`] before whatever follows (another
+/// thread's reads after a barrier or a join).
+fn stream_fence() {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `sfence` has no preconditions (SSE, part of x86-64).
+    unsafe {
+        std::arch::x86_64::_mm_sfence();
     }
 }
 

@@ -374,3 +374,46 @@ impl RowMethod for SpringForceRows {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene;
+
+    /// The next state streamed to memory (non-temporal stores, used above 64 MiB of state) is
+    /// the same bits as the one stored plainly, on one block and on several threads.
+    #[test]
+    fn the_streamed_next_state_is_the_stored_one() {
+        let mut sys = scene::load("cloth-37x23").unwrap().build().unwrap();
+        for (p, v) in sys.particles.velocity.iter_mut().enumerate() {
+            *v = DVec3::new((p as f64 * 0.37).sin(), (p as f64 * 0.11).cos(), 0.2);
+        }
+        let dt = 1e-3;
+        let run = |stream: bool, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut s = sys.clone();
+                let mut runner = grid_stencil::runner_for(&s, Strategy::Stencil, 1, 1).unwrap().unwrap();
+                runner.set_streaming(stream);
+                let method = SpringForceRows { classes: runner.stencil().classes() };
+                for _ in 0..5 {
+                    runner.step(Isa::detect(), &method, &mut s, dt);
+                }
+                runner.steps(Isa::detect(), &method, &mut s, dt, 7);
+                s
+            })
+        };
+        let bits = |s: &System| {
+            s.particles
+                .position
+                .iter()
+                .chain(&s.particles.velocity)
+                .map(|x| x.to_array().map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        let plain = run(false, 1);
+        for threads in [1, 2, 3] {
+            assert_eq!(bits(&run(true, threads)), bits(&plain), "{threads} threads");
+        }
+    }
+}
