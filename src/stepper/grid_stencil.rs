@@ -411,7 +411,7 @@ impl BlockScratch {
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
-            // One cache line of slack, so that every row can start on a line (see `at`).
+            // One cache line of slack, so that every row can start on a line (see `ring_offset`).
             springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w) + LINE],
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
