@@ -63,3 +63,30 @@ fn bad_flags_name_the_value() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scene"));
 }
+
+/// The table's `vs msm` column: each method's step over the reference step of the same scene
+/// and thread count in the same run (1.00x for the reference itself).
+#[test]
+fn the_table_gives_each_method_its_ratio_to_the_reference() {
+    let out = bench(&[
+        "--quick",
+        "--scenes",
+        "warp-cloth-32",
+        "--methods",
+        "msm-semi-implicit,learnt-superposed",
+        "--threads",
+        "1",
+        "--samples",
+        "2",
+        "--min-sample-ms",
+        "0",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert!(lines.next().unwrap().trim_end().ends_with("vs msm"), "{text}");
+    let ratio = |line: &str| line.split_whitespace().last().unwrap().trim_end_matches('x').parse::<f64>().unwrap();
+    let (reference, learnt) = (lines.next().unwrap(), lines.next().unwrap());
+    assert!(reference.contains("msm-semi-implicit") && ratio(reference) == 1.0, "{text}");
+    assert!(learnt.contains("learnt-superposed") && ratio(learnt) > 0.0, "{text}");
+}

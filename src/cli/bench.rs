@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !args.json {
         println!(
-            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7}",
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7} {:>7}",
             "scene",
             "method",
             "strategy",
@@ -114,10 +114,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "min",
             "ms/frame",
             "springs/s",
-            "speedup"
+            "speedup",
+            "vs msm"
         );
     }
     let mut one_thread: Vec<(String, Method, f64)> = Vec::new();
+    // The reference's time per scene and thread count, for the `vs msm` column: each method's
+    // step over the reference step of the same run.
+    let mut reference: Vec<(String, usize, f64)> = Vec::new();
     for case in bench::cases(&scenes, &methods, &threads) {
         let r = bench::run_case(&case, &timing)?;
         if args.json {
@@ -131,8 +135,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .iter()
             .find(|(s, m, _)| *s == case.scene && *m == case.method)
             .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
+        if case.method == Method::MsmSemiImplicit {
+            reference.push((case.scene.clone(), case.threads, r.ms_per_step));
+        }
+        let vs_reference = reference
+            .iter()
+            .find(|(s, t, _)| *s == case.scene && *t == case.threads)
+            .map_or("-".to_owned(), |(_, _, t_ref)| format!("{:.2}x", r.ms_per_step / t_ref));
         println!(
-            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7}{}",
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7}{}",
             r.scene,
             r.method.name(),
             r.strategy.unwrap_or("-"),
@@ -144,6 +155,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r.ms_per_frame,
             r.spring_updates_per_s,
             speedup,
+            vs_reference,
             if r.finite { "" } else { "  (diverged: timing meaningless)" }
         );
     }
