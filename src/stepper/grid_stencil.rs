@@ -548,7 +548,8 @@ impl StencilRunner {
             (std::mem::take(&mut system.particles.position), std::mem::take(&mut system.particles.velocity)),
             (std::mem::take(&mut self.next_position), std::mem::take(&mut self.next_velocity)),
         ];
-        {
+        // A panic (a bug: the barrier passes it to every thread) still puts the buffers back.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let shared = SharedBuffers::new(&mut buffers, &mut self.blocks);
             let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
             let barrier = SpinBarrier::new(count);
@@ -569,11 +570,14 @@ impl StencilRunner {
                     barrier.wait();
                 }
             });
-        }
+        }));
         let [(x0, v0), (x1, v1)] = buffers;
         let ((x, v), (next_x, next_v)) = if n % 2 == 0 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
         (system.particles.position, system.particles.velocity) = (x, v);
         (self.next_position, self.next_velocity) = (next_x, next_v);
+        if let Err(panic) = outcome {
+            std::panic::resume_unwind(panic);
+        }
     }
 }
 
@@ -1093,6 +1097,68 @@ mod tests {
         let mut back = key(&reversed);
         back.reverse();
         assert_eq!(key(&forward), back);
+    }
+
+    /// A method whose update panics on one row of the second block.
+    struct PanicsOnRow(usize);
+
+    impl RowMethod for PanicsOnRow {
+        fn channels(&self) -> usize {
+            1
+        }
+        fn end_channel(&self) -> usize {
+            0
+        }
+        fn sums(&self) -> usize {
+            1
+        }
+        fn spring_row(
+            &self,
+            _: usize,
+            _: &StateRow,
+            _: &StateRow,
+            _: std::ops::Range<usize>,
+            _: usize,
+            out: &mut [&mut [f64]],
+        ) {
+            for row in out.iter_mut() {
+                row.fill(0.0);
+            }
+        }
+        #[allow(clippy::too_many_arguments)]
+        fn update_row(
+            &self,
+            _: &System,
+            _: f64,
+            r: usize,
+            _: &StateRow,
+            _: &[Vec<f64>],
+            x: &mut [DVec3],
+            v: &mut [DVec3],
+        ) {
+            assert_ne!(r, self.0, "a bug on row {r}");
+            x.fill(DVec3::ONE);
+            v.fill(DVec3::ZERO);
+        }
+    }
+
+    /// A panic in one thread of `steps` reaches the caller (the other thread leaves the
+    /// barrier instead of spinning forever), and the system keeps its state buffers.
+    #[test]
+    fn a_panic_inside_steps_reaches_the_caller_and_the_state_stays() {
+        let mut sys = cloth("warp-cloth-32");
+        let n = sys.len();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let outcome = pool.install(|| {
+            let mut runner = runner_for(&sys, crate::stepper::Strategy::Stencil, 1, 1).unwrap().unwrap();
+            assert!(runner.blocks.len() == 2, "two blocks on two threads");
+            let row = runner.block_rows + 3;
+            std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                runner.steps(Isa::detect(), &PanicsOnRow(row), &mut sys, 1e-3, 5);
+            }))
+        });
+        assert!(outcome.is_err(), "the panic reaches the caller");
+        assert_eq!((sys.particles.position.len(), sys.particles.velocity.len()), (n, n));
     }
 
     #[test]
