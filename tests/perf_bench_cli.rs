@@ -7,22 +7,17 @@ fn bench(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_regcloth")).arg("bench").args(args).output().expect("runs")
 }
 
+/// Two samples of the reference and the superposed step on warp-cloth-32, on `threads`.
+fn quick_warp_cloth_32(threads: &str, extra: &[&str]) -> std::process::Output {
+    let mut args = vec!["--quick", "--scenes", "warp-cloth-32", "--methods", "msm-semi-implicit,learnt-superposed"];
+    args.extend(["--threads", threads, "--samples", "2", "--min-sample-ms", "0"]);
+    args.extend_from_slice(extra);
+    bench(&args)
+}
+
 #[test]
 fn json_has_one_object_per_case_with_the_documented_fields() {
-    let out = bench(&[
-        "--quick",
-        "--json",
-        "--scenes",
-        "warp-cloth-32",
-        "--methods",
-        "msm-semi-implicit,learnt-superposed",
-        "--threads",
-        "1,2",
-        "--samples",
-        "2",
-        "--min-sample-ms",
-        "0",
-    ]);
+    let out = quick_warp_cloth_32("1,2", &["--json"]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
@@ -68,19 +63,7 @@ fn bad_flags_name_the_value() {
 /// and thread count in the same run (1.00x for the reference itself).
 #[test]
 fn the_table_gives_each_method_its_ratio_to_the_reference() {
-    let out = bench(&[
-        "--quick",
-        "--scenes",
-        "warp-cloth-32",
-        "--methods",
-        "msm-semi-implicit,learnt-superposed",
-        "--threads",
-        "1",
-        "--samples",
-        "2",
-        "--min-sample-ms",
-        "0",
-    ]);
+    let out = quick_warp_cloth_32("1", &[]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
