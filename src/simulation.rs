@@ -21,11 +21,21 @@
 //!
 //! Cost: checks 1–2 are one pass over the particles; check 3 one pass over the springs with no
 //! square root (`|d|² > (ratio·L)²`); check 4, when enabled, one energy evaluation. All are
-//! O(particles + springs) and allocate nothing; checks 1–3 cost a fifth to a quarter of a
-//! single-threaded semi-implicit step of a 128² cloth.
+//! O(particles + springs) and allocate nothing.
+//!
+//! # Running many steps
+//!
+//! [`Simulation::run`] (and the frame loops built on it) hands all its steps to the stepper
+//! at once, through [`Stepper::steps_within`] with the guard's first three checks as
+//! [`StateBounds`]: the stepper checks every new state as it goes, on its own threads (the
+//! grid stencil checks each block's rows as it loads them), and stops at the first state
+//! that breaks them. The guard then names the violation of that state. The result, the count
+//! and the bits are those of calling [`Simulation::step`] once per step, which checks with
+//! [`DivergenceGuard::check`] after each (`tests/guarded_steps.rs`); only the energy bound
+//! makes `run` step one step at a time.
 
 use crate::error::{Divergence, DivergenceReason, Error, Result};
-use crate::stepper::Stepper;
+use crate::stepper::{StateBounds, Stepper};
 use crate::system::System;
 use crate::trajectory::Trajectory;
 
@@ -67,21 +77,25 @@ impl DivergenceGuard {
         Ok(())
     }
 
+    /// The speed and stretch bounds (with the non-finite check), as steppers check them.
+    #[must_use]
+    pub fn state_bounds(&self) -> StateBounds {
+        StateBounds { max_speed: self.max_speed, max_stretch_ratio: self.max_stretch_ratio }
+    }
+
     /// Returns the first non-finite value, speed or stretch violation in `system`, if any.
     /// `step` is the number of completed steps before the checked one. The energy bound needs
     /// the starting energy: see [`DivergenceGuard::check_energy`].
     ///
     /// The violation reported is the one of the lowest particle index, then of the lowest
-    /// spring index.
+    /// spring index. It finds one exactly when [`StateBounds::holds`] is false (the same
+    /// predicates).
     #[must_use]
     pub fn check(&self, system: &System, step: u64) -> Option<Divergence> {
         let ps = &system.particles;
-        let max_speed2 = self.max_speed * self.max_speed;
-        // NaN fails `<=`; an infinite speed is caught even when the bound is off (infinite).
-        let bad_particle = |p: usize| {
-            let speed2 = ps.velocity[p].length_squared();
-            !(ps.position[p].is_finite() && speed2 <= max_speed2 && speed2 < f64::INFINITY)
-        };
+        let bounds = self.state_bounds();
+        let max_speed2 = bounds.max_speed_squared();
+        let bad_particle = |p: usize| !StateBounds::particle_within(ps.position[p], ps.velocity[p], max_speed2);
         if let Some(p) = first(ps.len(), bad_particle) {
             let v = ps.velocity[p];
             let reason = if !(ps.position[p].is_finite() && v.is_finite()) {
@@ -91,15 +105,14 @@ impl DivergenceGuard {
             };
             return Some(Divergence { step, particle: p, reason });
         }
-        let sp = &system.springs;
-        let ratio2 = self.max_stretch_ratio * self.max_stretch_ratio;
-        if ratio2 == f64::INFINITY {
+        if !bounds.checks_stretch() {
             // No finite length exceeds it, and every position is finite here.
             return None;
         }
+        let (sp, ratio2) = (&system.springs, bounds.max_stretch_squared());
         let too_long = |s: usize| {
-            let l = sp.rest_length[s];
-            ps.position[sp.i[s] as usize].distance_squared(ps.position[sp.j[s] as usize]) > ratio2 * l * l
+            let (xi, xj) = (ps.position[sp.i[s] as usize], ps.position[sp.j[s] as usize]);
+            StateBounds::spring_too_long(xi, xj, sp.rest_length[s], ratio2)
         };
         let s = first(sp.len(), too_long)?;
         let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
@@ -196,10 +209,33 @@ impl Simulation {
         Ok(())
     }
 
-    /// `n` steps; stops at the first divergence.
+    /// `n` steps; stops at the first divergence, as `n` calls of [`Simulation::step`] do
+    /// (the same bits, the same error, the same count).
+    ///
+    /// Without the energy bound the stepper runs all `n` steps in one call
+    /// ([`Stepper::steps_within`]), checking each state against the guard's bounds as it
+    /// goes, so a stepper on several threads keeps them for the whole run; the guard then
+    /// names the violation of the state that broke them. With the energy bound, step by step.
     pub fn run(&mut self, n: u64) -> Result<()> {
-        for _ in 0..n {
-            self.step()?;
+        if self.guard.max_energy_gain.is_some() {
+            for _ in 0..n {
+                self.step()?;
+            }
+            return Ok(());
+        }
+        let bounds = self.guard.state_bounds();
+        // Chunks that fit a `usize` on any target.
+        let mut left = n;
+        while left > 0 {
+            let chunk = left.min(u32::MAX as u64);
+            let broken = self.stepper.steps_within(&mut self.system, self.dt, chunk as usize, Some(&bounds));
+            if let Some(k) = broken {
+                self.steps += k as u64;
+                let divergence = self.guard.check(&self.system, self.steps);
+                return Err(Error::Diverged(divergence.expect("a state out of the bounds is one the guard rejects")));
+            }
+            self.steps += chunk;
+            left -= chunk;
         }
         Ok(())
     }

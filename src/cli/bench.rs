@@ -37,6 +37,10 @@ pub struct Args {
     /// (a square root and a division per spring), and print them.
     #[arg(long)]
     bandwidth: bool,
+    /// Check every step's state as `simulate` does (non-finite values, speed, stretch), with
+    /// bounds no state reaches, so the times include the check
+    #[arg(long)]
+    guarded: bool,
 }
 
 fn parse_threads(list: &[String]) -> anyhow::Result<Vec<usize>> {
@@ -68,6 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(ms) = args.min_sample_ms {
         timing.min_sample_ms = ms;
     }
+    timing.guarded = args.guarded;
     timing.check()?;
     let scenes: Vec<String> = if !args.scenes.is_empty() {
         args.scenes.clone()

@@ -22,7 +22,9 @@
 use crate::error::{Error, Result};
 use crate::learning::{LinearSpring, TrainingFrame};
 use crate::scene::{self, SceneSpec};
-use crate::stepper::{LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
+use crate::stepper::{
+    LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, StateBounds, Stepper, Strategy,
+};
 use crate::system::System;
 use std::time::Instant;
 
@@ -129,11 +131,17 @@ pub struct Timing {
     pub min_sample_ms: f64,
     /// Wall time spent stepping before timing, ms (at least one step). Default 300.
     pub warmup_ms: f64,
+    /// Whether every step's state is checked, as `simulate` checks it
+    /// ([`Stepper::steps_within`] with the divergence guard's non-finite, speed and stretch
+    /// checks), so the time includes the check's cost. The bounds are set where no state
+    /// reaches them (a timing is not cut short by a scene that the guard would stop).
+    /// Default false.
+    pub guarded: bool,
 }
 
 impl Default for Timing {
     fn default() -> Self {
-        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0 }
+        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0, guarded: false }
     }
 }
 
@@ -141,7 +149,7 @@ impl Timing {
     /// The short timing of `--quick`: 3 samples of at least 5 ms after 20 ms of warm-up.
     #[must_use]
     pub fn quick() -> Self {
-        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0 }
+        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0, guarded: false }
     }
 
     /// Checks the fields.
@@ -204,6 +212,8 @@ pub struct CaseResult {
     pub finite: bool,
     /// How the stepper ran (`stencil`, `per-spring`, `per-particle`), for steppers that choose.
     pub strategy: Option<&'static str>,
+    /// Whether every step's state was checked ([`Timing::guarded`]).
+    pub guarded: bool,
 }
 
 /// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
@@ -254,11 +264,17 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
         // threaded stepper keeps its threads for a frame ([`Stepper::steps`]).
         let substeps = spec.substeps.max(1);
+        // Bounds no state reaches, checked at the cost of real ones: both passes run.
+        let bounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
+        let bounds = timing.guarded.then_some(&bounds);
+        let mut frame = |system: &mut System| {
+            let _never_broken = stepper.steps_within(system, dt, substeps, bounds);
+        };
         // Warm-up: caches, page faults, thread wake-up, and a first estimate of a frame.
         let start = Instant::now();
         let mut frames = 0usize;
         loop {
-            stepper.steps(&mut system, dt, substeps);
+            frame(&mut system);
             frames += 1;
             if start.elapsed().as_secs_f64() * 1e3 >= timing.warmup_ms {
                 break;
@@ -271,7 +287,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         for _ in 0..timing.samples {
             let t = Instant::now();
             for _ in 0..frames_per_sample {
-                stepper.steps(&mut system, dt, substeps);
+                frame(&mut system);
             }
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }
@@ -298,6 +314,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         sample_ms_per_step: samples,
         finite,
         strategy,
+        guarded: timing.guarded,
     })
 }
 
@@ -379,7 +396,7 @@ mod tests {
     #[test]
     fn a_quick_case_reports_consistent_fields() {
         let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 2 };
-        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0 };
+        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false };
         let r = run_case(&case, &timing).unwrap();
         assert_eq!(r.particles, 32 * 32);
         assert_eq!(r.samples, 3);
@@ -393,11 +410,11 @@ mod tests {
 
     #[test]
     fn every_method_runs_a_quick_case() {
-        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0 };
+        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true };
         for method in Method::ALL {
             let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
             let r = run_case(&case, &timing).unwrap();
-            assert!(r.finite && r.ms_per_step > 0.0, "{method}");
+            assert!(r.finite && r.guarded && r.ms_per_step > 0.0, "{method}");
         }
     }
 

@@ -39,9 +39,12 @@
 //! (`tests/perf_equivalence.rs`, `tests/learnt_perf_equivalence.rs`).
 
 use super::kernels::{Isa, SpringClass};
+use super::StateBounds;
 use crate::system::{System, Topology};
 use glam::DVec3;
 use rayon::prelude::*;
+use std::ops::Range;
+use std::sync::atomic::{AtomicUsize, Ordering::Relaxed};
 
 /// Largest row offset of a stencil spring.
 pub const MAX_ROW_OFFSET: usize = 2;
@@ -261,6 +264,12 @@ impl StateRow {
 /// particle, then a per-particle update. Every method must reproduce its simple path's
 /// operations (see the module docs).
 pub trait RowMethod: Sync {
+    /// Whether [`RowMethod::load_row`] leaves the state as it is in the ring (a copy), so
+    /// that [`StencilRunner::steps_within`] can check the state there, as it is loaded. A
+    /// method that changes it (the averaged assembly's external step) is checked in a pass
+    /// of its own.
+    const RING_HOLDS_STATE: bool = true;
+
     /// Vector terms each spring writes (each one three rows, x, y and z).
     fn channels(&self) -> usize;
     /// The first channel a spring's end sums (with a minus sign); a particle at the spring's
@@ -508,7 +517,7 @@ impl StencilRunner {
         if self.blocks.len() == 1 || rows * stencil.width < MIN_PARALLEL_STEP_PARTICLES {
             // One block of every row, in the first block's scratch (no halo to recompute).
             let (x, v) = (&mut self.next_position, &mut self.next_velocity);
-            step_block(isa, stencil, method, sys, State::of(sys), dt, 0, x, v, &mut self.blocks[0]);
+            let _ = step_block(isa, stencil, method, sys, State::of(sys), dt, 0, x, v, &mut self.blocks[0], None);
         } else {
             let chunk = rows * stencil.width;
             self.next_position
@@ -517,7 +526,7 @@ impl StencilRunner {
                 .zip(self.blocks.par_iter_mut())
                 .enumerate()
                 .for_each(|(b, ((x, v), scratch))| {
-                    step_block(isa, stencil, method, sys, State::of(sys), dt, b * rows, x, v, scratch);
+                    let _ = step_block(isa, stencil, method, sys, State::of(sys), dt, b * rows, x, v, scratch, None);
                 });
         }
         std::mem::swap(&mut system.particles.position, &mut self.next_position);
@@ -526,7 +535,9 @@ impl StencilRunner {
 }
 
 impl StencilRunner {
-    /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`].
+    /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`], each
+    /// new state checked against `bounds` when given: [`Stepper::steps_within`]'s contract
+    /// (`Some(k)`: step `k` broke the bounds, and the system holds its state).
     ///
     /// With more than one block, block `b` runs on thread `b` of the rayon pool for all `n`
     /// steps (one `rayon::broadcast`): step `k` reads one state buffer and writes the other,
@@ -534,13 +545,38 @@ impl StencilRunner {
     /// wrote. A rayon job per block and step would wake a sleeping worker at every step, which
     /// on a virtual machine costs as much as a small grid's step; threads that spin between
     /// steps are ready at once.
-    pub fn steps<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64, n: usize) {
+    ///
+    /// The check needs no barrier of its own: after step `k + 1` each thread checks its rows
+    /// of the state step `k + 1` read (which step `k + 2`, writing the other buffer, leaves
+    /// intact), and all threads see at the next barrier whether any of them found a break.
+    ///
+    /// [`Stepper::steps_within`]: super::Stepper::steps_within
+    #[must_use]
+    #[allow(clippy::too_many_arguments)]
+    pub fn steps_within<K: RowMethod>(
+        &mut self,
+        isa: Isa,
+        method: &K,
+        system: &mut System,
+        dt: f64,
+        n: usize,
+        bounds: Option<&StateBounds>,
+    ) -> Option<usize> {
         let count = self.blocks.len();
-        if count == 1 || n < 2 || count > rayon::current_num_threads() {
-            for _ in 0..n {
+        if n == 0 {
+            return None;
+        }
+        if count > rayon::current_num_threads() {
+            // Prepared for a larger pool than this one: step by step.
+            let wide = Wide::detect(isa);
+            for k in 0..n {
                 self.step(isa, method, system, dt);
+                let all_rows = 0..self.stencil.height;
+                if bounds.is_some_and(|b| !wide.rows_within(&self.stencil, b, State::of(system), all_rows)) {
+                    return Some(k);
+                }
             }
-            return;
+            return None;
         }
         // The two state buffers, out of the system while the threads run: they read its
         // masses, pins and forces, never its positions and velocities.
@@ -548,36 +584,83 @@ impl StencilRunner {
             (std::mem::take(&mut system.particles.position), std::mem::take(&mut system.particles.velocity)),
             (std::mem::take(&mut self.next_position), std::mem::take(&mut self.next_velocity)),
         ];
+        // The first step whose state broke the bounds (`usize::MAX`: none yet).
+        let broken = AtomicUsize::new(usize::MAX);
         // A panic (a bug: the barrier passes it to every thread) still puts the buffers back.
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let shared = SharedBuffers::new(&mut buffers, &mut self.blocks);
             let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
+            let wide = Wide::detect(isa);
             let barrier = SpinBarrier::new(count);
-            rayon::broadcast(|ctx| {
-                let b = ctx.index();
-                if b >= count {
-                    return;
+            // The verdict of block `b` on state `k`: `step_block`'s, as it loaded the state,
+            // or a pass of its own.
+            let judge = |k: usize, b: usize, fused: bool| {
+                let Some(bounds) = bounds else { return };
+                let within = if K::RING_HOLDS_STATE && k < n {
+                    fused
+                } else {
+                    // SAFETY: after the barrier of step `k − 1`, buffer `k % 2` is only read
+                    // until the next barrier.
+                    let state = unsafe { shared.state(k % 2) };
+                    wide.rows_within(stencil, bounds, state, b * rows..((b + 1) * rows).min(stencil.height))
+                };
+                if !within && k > 0 {
+                    // State `k` is step `k − 1`'s; the state before the first step is the
+                    // caller's, and not judged.
+                    broken.fetch_min(k - 1, Relaxed);
                 }
+            };
+            let run_block = |b: usize| {
                 // A thread that panics releases the others instead of leaving them spinning.
                 let _guard = barrier.poison_on_unwind();
                 // SAFETY: thread `b` alone takes block `b`.
                 let scratch = unsafe { shared.scratch(b) };
+                let check = bounds.filter(|_| K::RING_HOLDS_STATE);
                 for k in 0..n {
                     // SAFETY: in step `k` every thread reads buffer `k % 2` and writes only its
                     // own rows of the other; the barrier ends the step for all of them.
                     let (state, x, v) = unsafe { shared.step(k, b, rows * stencil.width) };
-                    step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch);
+                    let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, check);
+                    judge(k, b, fused);
                     barrier.wait();
+                    // Every thread judged state `k` before this barrier, so all threads agree;
+                    // a break in a later state (a thread ahead) waits for the next barrier.
+                    if broken.load(Relaxed) < k {
+                        return;
+                    }
                 }
-            });
+                judge(n, b, true);
+            };
+            if count == 1 {
+                run_block(0);
+            } else {
+                rayon::broadcast(|ctx| {
+                    if ctx.index() < count {
+                        run_block(ctx.index());
+                    }
+                });
+            }
         }));
+        let broken = match broken.into_inner() {
+            usize::MAX => None,
+            k => Some(k),
+        };
+        // The state of the last step kept: the one that broke the bounds, or step `n − 1`'s.
+        let last = broken.unwrap_or(n - 1);
         let [(x0, v0), (x1, v1)] = buffers;
-        let ((x, v), (next_x, next_v)) = if n % 2 == 0 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
+        let ((x, v), (next_x, next_v)) = if last % 2 == 1 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
         (system.particles.position, system.particles.velocity) = (x, v);
         (self.next_position, self.next_velocity) = (next_x, next_v);
         if let Err(panic) = outcome {
             std::panic::resume_unwind(panic);
         }
+        broken
+    }
+
+    /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`] (see
+    /// [`StencilRunner::steps_within`]).
+    pub fn steps<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64, n: usize) {
+        let _all_ran = self.steps_within(isa, method, system, dt, n, None);
     }
 }
 
@@ -620,6 +703,20 @@ impl SharedBuffers {
         assert!(b < self.count, "block {b} of {}", self.count);
         // SAFETY: in bounds; the caller's contract makes it exclusive.
         unsafe { &mut *self.blocks.add(b) }
+    }
+
+    /// State buffer `i`, to read.
+    ///
+    /// # Safety
+    /// No thread writes buffer `i` while the state is used.
+    unsafe fn state(&self, i: usize) -> State<'_> {
+        // SAFETY: the buffers live as long as `self` is used; the caller rules out writers.
+        unsafe {
+            State {
+                position: std::slice::from_raw_parts(self.position[i], self.len),
+                velocity: std::slice::from_raw_parts(self.velocity[i], self.len),
+            }
+        }
     }
 
     /// Step `k` of block `b` (blocks of `block_len` particles): the state it reads and its rows
@@ -736,7 +833,9 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
 }
 
 /// Steps rows `first_row..first_row + next_x.len() / width` of `state` by `dt` with
-/// `method`, into `next_x` and `next_v`.
+/// `method`, into `next_x` and `next_v`. With `bounds`, also checks the state it reads
+/// (for a method whose ring holds it, [`RowMethod::RING_HOLDS_STATE`]) and returns whether
+/// the block's rows and the springs starting on them keep within the bounds; otherwise true.
 ///
 /// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
 /// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
@@ -754,15 +853,20 @@ fn step_block<K: RowMethod>(
     next_x: &mut [DVec3],
     next_v: &mut [DVec3],
     scratch: &mut BlockScratch,
-) {
+    bounds: Option<&StateBounds>,
+) -> bool {
     let wide = Wide::detect(isa);
     let (w, h) = (stencil.width, stencil.height);
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
+    let mut within = true;
     for r in halo..(halo + RING).min(h) {
         wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING]);
     }
     for r in halo..end_row {
+        if let Some(bounds) = bounds {
+            within &= wide.ring_row_within(stencil, bounds, r, scratch);
+        }
         wide.spring_rows(stencil, method, r, scratch);
         if r >= first_row {
             wide.gather_row(stencil, method, r, scratch);
@@ -784,6 +888,7 @@ fn step_block<K: RowMethod>(
     if scratch.stream {
         stream_fence();
     }
+    within
 }
 
 /// Copies `src` into `dst` with non-temporal stores where the CPU has them: the next state of
@@ -881,6 +986,184 @@ stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &Syste
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f")]
+#[inline(never)]
+unsafe fn rows_within_avx512(
+    stencil: &GridStencil,
+    bounds: &StateBounds,
+    state: State<'_>,
+    rows: Range<usize>,
+) -> bool {
+    rows_within(stencil, bounds, state, rows)
+}
+
+#[inline(never)]
+fn rows_within_baseline(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
+    rows_within(stencil, bounds, state, rows)
+}
+
+impl Wide {
+    /// [`rows_within`] in its AVX-512F build where the CPU has it.
+    fn rows_within(self, stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.0 {
+            // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
+            return unsafe { rows_within_avx512(stencil, bounds, state, rows) };
+        }
+        rows_within_baseline(stencil, bounds, state, rows)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f")]
+#[inline(never)]
+unsafe fn ring_row_within_avx512(
+    stencil: &GridStencil,
+    bounds: &StateBounds,
+    r: usize,
+    scratch: &BlockScratch,
+) -> bool {
+    ring_row_within(stencil, bounds, r, scratch)
+}
+
+#[inline(never)]
+fn ring_row_within_baseline(stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
+    ring_row_within(stencil, bounds, r, scratch)
+}
+
+impl Wide {
+    /// [`ring_row_within`] in its AVX-512F build where the CPU has it.
+    fn ring_row_within(self, stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.0 {
+            // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
+            return unsafe { ring_row_within_avx512(stencil, bounds, r, scratch) };
+        }
+        ring_row_within_baseline(stencil, bounds, r, scratch)
+    }
+}
+
+/// Whether the particles of row `r` and the springs starting on it keep within `bounds`,
+/// read from the state ring (rows `r..=r + 2` loaded, as for [`spring_rows`]): the check of
+/// [`StencilRunner::steps_within`] on rows already in structure-of-arrays form. The
+/// predicates of [`StateBounds::holds`].
+#[inline(always)]
+fn ring_row_within(stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
+    let (w, h) = (stencil.width, stencil.height);
+    let row = &scratch.state[r % RING];
+    let ([x, y, z], [vx, vy, vz]) = row.columns(0..w);
+    let speed2 = bounds.max_speed_squared();
+    let breaks = any_column([x, y, z, vx, vy, vz], |[x, y, z, vx, vy, vz]| {
+        !StateBounds::particle_within(DVec3::new(x, y, z), DVec3::new(vx, vy, vz), speed2)
+    });
+    if breaks || !bounds.checks_stretch() {
+        return !breaks;
+    }
+    let stretch2 = bounds.max_stretch_squared();
+    for d in stencil.directions.iter().filter(|d| r + d.dr < h) {
+        let cols = d.columns(w);
+        let b_first = (cols.start as isize + d.dc) as usize;
+        let n = cols.len();
+        let ([xa, ya, za], _) = row.columns(cols);
+        let ([xb, yb, zb], _) = scratch.state[(r + d.dr) % RING].columns(b_first..b_first + n);
+        // Every particle of row `r` is finite here; a NaN on row `r + 1` or `r + 2` may hide in
+        // the maximum, but its own row's check fails.
+        let longest = max_column([xa, ya, za, xb, yb, zb], |[xa, ya, za, xb, yb, zb]| {
+            DVec3::new(xa, ya, za).distance_squared(DVec3::new(xb, yb, zb))
+        });
+        if StateBounds::length_squared_too_long(longest, d.class.rest_length, stretch2) {
+            return false;
+        }
+    }
+    true
+}
+
+/// Whether `test` holds for any column of the six rows `rows` (of one length), in chunks of
+/// [`CHUNK`] columns through fixed-size arrays with no early exit, so that the loop
+/// vectorises (as [`spring_terms`]); the last chunk overlaps the one before it, which leaves
+/// an "any" unchanged.
+#[inline(always)]
+fn any_column(rows: [&[f64]; 6], test: impl Fn([f64; 6]) -> bool) -> bool {
+    let n = rows[0].len();
+    if n < CHUNK {
+        return (0..n).fold(false, |any, c| {
+            any | test([rows[0][c], rows[1][c], rows[2][c], rows[3][c], rows[4][c], rows[5][c]])
+        });
+    }
+    let last = n - CHUNK;
+    let mut any = false;
+    for c0 in (0..last).step_by(CHUNK).chain([last]) {
+        let lane = |k: usize| -> &[f64; CHUNK] { rows[k][c0..c0 + CHUNK].try_into().expect("a full chunk") };
+        let (a, b, c, d, e, f) = (lane(0), lane(1), lane(2), lane(3), lane(4), lane(5));
+        let mut hits = [false; CHUNK];
+        for l in 0..CHUNK {
+            hits[l] = test([a[l], b[l], c[l], d[l], e[l], f[l]]);
+        }
+        any |= hits.iter().fold(false, |a, &h| a | h);
+    }
+    any
+}
+
+/// The largest `value` over the columns of the six rows `rows` (of one length; `-inf` for
+/// none), vectorised as [`any_column`]. A NaN value may be skipped.
+#[inline(always)]
+fn max_column(rows: [&[f64]; 6], value: impl Fn([f64; 6]) -> f64) -> f64 {
+    let n = rows[0].len();
+    let max = |a: f64, b: f64| if b > a { b } else { a };
+    if n < CHUNK {
+        return (0..n).fold(f64::NEG_INFINITY, |m, c| {
+            max(m, value([rows[0][c], rows[1][c], rows[2][c], rows[3][c], rows[4][c], rows[5][c]]))
+        });
+    }
+    let last = n - CHUNK;
+    let mut largest = [f64::NEG_INFINITY; CHUNK];
+    for c0 in (0..last).step_by(CHUNK).chain([last]) {
+        let lane = |k: usize| -> &[f64; CHUNK] { rows[k][c0..c0 + CHUNK].try_into().expect("a full chunk") };
+        let (a, b, c, d, e, f) = (lane(0), lane(1), lane(2), lane(3), lane(4), lane(5));
+        for l in 0..CHUNK {
+            largest[l] = max(largest[l], value([a[l], b[l], c[l], d[l], e[l], f[l]]));
+        }
+    }
+    largest.into_iter().fold(f64::NEG_INFINITY, max)
+}
+
+/// Whether rows `rows` of `state` keep within `bounds`: their particles, and the springs that
+/// start on them. The predicates of [`StateBounds::holds`], so over any split of the rows the
+/// answer is the same as its answer for the whole state. Each row's loop has no early exit (a
+/// break is rare), so it vectorises.
+#[inline(always)]
+fn rows_within(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
+    let (w, h) = (stencil.width, stencil.height);
+    let x = state.position;
+    let particles = rows.start * w..rows.end * w;
+    let speed2 = bounds.max_speed_squared();
+    let within = x[particles.clone()]
+        .iter()
+        .zip(&state.velocity[particles])
+        .fold(true, |ok, (&p, &v)| ok & StateBounds::particle_within(p, v, speed2));
+    if !within || !bounds.checks_stretch() {
+        return within;
+    }
+    let stretch2 = bounds.max_stretch_squared();
+    for d in &stencil.directions {
+        let (cols, rest) = (d.columns(w), d.class.rest_length);
+        for r in rows.start..rows.end.min(h.saturating_sub(d.dr)) {
+            let starts = &x[r * w..][cols.clone()];
+            let first_end = ((r + d.dr) * w + cols.start).wrapping_add_signed(d.dc);
+            let ends = &x[first_end..][..cols.len()];
+            let too_long = starts
+                .iter()
+                .zip(ends)
+                .fold(false, |long, (&p, &q)| long | StateBounds::spring_too_long(p, q, rest, stretch2));
+            if too_long {
+                return false;
+            }
+        }
+    }
+    true
+}
 
 /// Stage 1: row `r` of the state, as `method` loads it.
 #[inline(always)]

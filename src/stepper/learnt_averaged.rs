@@ -46,7 +46,7 @@ use super::grid_stencil::{self, RowMethod, State, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
-use super::{Stepper, Strategy};
+use super::{StateBounds, Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
@@ -295,19 +295,16 @@ impl<M: SpringModel> Stepper for LearntAveraged<M> {
         }
     }
 
-    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
         if !self.fits(system) {
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
         if let Some(st) = &mut self.stencil {
             let method = AveragedRows { model: &self.model, frames: &st.frames, inv_valence: &st.inv_valence };
             let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-            st.runner.steps(isa, &method, system, dt, n);
-            return;
+            return st.runner.steps_within(isa, &method, system, dt, n, bounds);
         }
-        for _ in 0..n {
-            self.step(system, dt);
-        }
+        super::steps_one_by_one(self, system, dt, n, bounds)
     }
 }
 
@@ -412,6 +409,9 @@ struct AveragedRows<'a, M> {
 }
 
 impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
+    // The ring holds the state after the external step.
+    const RING_HOLDS_STATE: bool = false;
+
     fn channels(&self) -> usize {
         4
     }

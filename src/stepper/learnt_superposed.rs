@@ -47,7 +47,7 @@ use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, ClassFrame, LearntLayout, SuperposedBlock};
-use super::{Stepper, Strategy};
+use super::{StateBounds, Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
@@ -277,7 +277,7 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
         }
     }
 
-    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
         if !self.fits(system) {
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
@@ -285,12 +285,9 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
             let frame = self.model.frame();
             let method = SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass };
             let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-            runner.steps(isa, &method, system, dt, n);
-            return;
+            return runner.steps_within(isa, &method, system, dt, n, bounds);
         }
-        for _ in 0..n {
-            self.step(system, dt);
-        }
+        super::steps_one_by_one(self, system, dt, n, bounds)
     }
 }
 

@@ -24,11 +24,13 @@ pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
 mod semi_implicit_euler;
+mod state_bounds;
 
 pub use explicit_euler::ExplicitEuler;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
+pub use state_bounds::StateBounds;
 
 use crate::error::{Error, Result};
 use crate::system::System;
@@ -50,9 +52,19 @@ pub trait Stepper: Send {
     /// [`Stepper::step`]. Steppers that run on several threads keep them for all `n` steps
     /// (a frame's substeps, say) instead of waking them at every step.
     fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
-        for _ in 0..n {
-            self.step(system, dt);
-        }
+        let _all_ran = self.steps_within(system, dt, n, None);
+    }
+
+    /// Advances `system` by up to `n` steps of `dt`, checking every new state against
+    /// `bounds` (when given), and stops after the first step whose state breaks them.
+    ///
+    /// Returns `Some(k)` when step `k` (of `0..n`) was that step: the system then holds its
+    /// state, and no later step ran. `None` when all `n` steps ran within the bounds. The
+    /// steps are the same bits as calls of [`Stepper::step`]; a stepper on several threads
+    /// keeps them for all the steps and checks its share of each state on each thread.
+    #[must_use]
+    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
+        steps_one_by_one(self, system, dt, n, bounds)
     }
 
     /// How `prepare` chose to run the step, for steppers that choose ([`Strategy`]); `None`
@@ -60,6 +72,25 @@ pub trait Stepper: Send {
     fn strategy(&self) -> Option<Strategy> {
         None
     }
+}
+
+/// [`Stepper::steps_within`] as `n` calls of [`Stepper::step`], each followed by
+/// [`StateBounds::holds`]: the default, and the fallback of steppers that only sometimes do
+/// better.
+pub fn steps_one_by_one<S: Stepper + ?Sized>(
+    stepper: &mut S,
+    system: &mut System,
+    dt: f64,
+    n: usize,
+    bounds: Option<&StateBounds>,
+) -> Option<usize> {
+    for k in 0..n {
+        stepper.step(system, dt);
+        if bounds.is_some_and(|b| !b.holds(system)) {
+            return Some(k);
+        }
+    }
+    None
 }
 
 /// The physics-based integrators, as named on the command line.

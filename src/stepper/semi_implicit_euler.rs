@@ -26,7 +26,7 @@
 
 use super::grid_stencil::{self, GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
-use super::Stepper;
+use super::{StateBounds, Stepper};
 use crate::error::{Error, Result};
 use crate::system::System;
 use glam::DVec3;
@@ -224,17 +224,14 @@ impl Stepper for SemiImplicitEuler {
         }
     }
 
-    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
         if !self.fits(system) {
             self.prepare_layout(system).expect("the system's springs fit the fast layout");
         }
         if let (Some(Strategy::Stencil), Some((runner, method))) = (self.chosen, self.stencil.as_mut()) {
-            runner.steps(self.layout.isa, &*method, system, dt, n);
-            return;
+            return runner.steps_within(self.layout.isa, &*method, system, dt, n, bounds);
         }
-        for _ in 0..n {
-            self.step(system, dt);
-        }
+        super::steps_one_by_one(self, system, dt, n, bounds)
     }
 }
 
