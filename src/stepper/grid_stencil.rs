@@ -287,7 +287,9 @@ pub trait RowMethod: Sync {
     }
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
-    /// `channels() × 3` rows, channel-major then axis, each as long as `a`.
+    /// `channels() × 3` rows, channel-major then axis, each as long as `a`; with `longest`,
+    /// also the largest `|x_a − x_b|²` (both through [`spring_terms`]).
+    #[allow(clippy::too_many_arguments)]
     fn spring_row(
         &self,
         direction: usize,
@@ -296,6 +298,7 @@ pub trait RowMethod: Sync {
         a_cols: std::ops::Range<usize>,
         b_first: usize,
         out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
     );
 
     /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::load_row`]
@@ -317,7 +320,10 @@ pub trait RowMethod: Sync {
 pub const CHUNK: usize = 8;
 
 /// Stage 2 for any method: `term(x_a, x_b, v_a, v_b)` of every spring `a[c] → b[b_first + c]`
-/// (`c` in `a_cols`), component `k` into `out[k]`.
+/// (`c` in `a_cols`), component `k` into `out[k]`; with `longest`, also raises it to the
+/// largest `|x_a − x_b|²` of the springs (for the stretch check of
+/// [`StencilRunner::steps_within`]: the compiler shares `x_a − x_b` and its square with a
+/// term that computes them, so the check costs a maximum per spring).
 ///
 /// The columns run in chunks of [`CHUNK`] through fixed-size arrays, so the compiler knows
 /// that nothing aliases and vectorises the chunk whatever the number of terms; a row shorter
@@ -329,6 +335,24 @@ pub fn spring_terms<const K: usize>(
     a_cols: std::ops::Range<usize>,
     b_first: usize,
     out: &mut [&mut [f64]],
+    longest: Option<&mut f64>,
+    term: impl Fn(DVec3, DVec3, DVec3, DVec3) -> [f64; K],
+) {
+    match longest {
+        Some(longest) => spring_terms_into::<K, true>(a, b, a_cols, b_first, out, longest, term),
+        None => spring_terms_into::<K, false>(a, b, a_cols, b_first, out, &mut 0.0, term),
+    }
+}
+
+/// [`spring_terms`], with the largest square length kept in `longest` when `LONGEST`.
+#[inline(always)]
+fn spring_terms_into<const K: usize, const LONGEST: bool>(
+    a: &StateRow,
+    b: &StateRow,
+    a_cols: std::ops::Range<usize>,
+    b_first: usize,
+    out: &mut [&mut [f64]],
+    longest: &mut f64,
     term: impl Fn(DVec3, DVec3, DVec3, DVec3) -> [f64; K],
 ) {
     let n = a_cols.len();
@@ -336,6 +360,9 @@ pub fn spring_terms<const K: usize>(
     let (xb, vb) = b.columns(b_first..b_first + n);
     let full = n - n % CHUNK;
     let lanes = |s: &[f64], c0: usize| -> [f64; CHUNK] { s[c0..c0 + CHUNK].try_into().expect("a full chunk") };
+    // A NaN length is skipped; its particle fails its own check.
+    let max = |m: f64, d2: f64| if d2 > m { d2 } else { m };
+    let mut longest_lanes = [*longest; CHUNK];
     // The last chunk ends at `n`, overlapping the one before it: its first columns are
     // computed twice, to the same bits (a term is a pure function of its inputs), and no
     // column runs the slow one-by-one path unless the row is shorter than a chunk.
@@ -346,9 +373,13 @@ pub fn spring_terms<const K: usize>(
         let mut terms = [[0.0; CHUNK]; K];
         for l in 0..CHUNK {
             let at = |s: &[[f64; CHUNK]; 3]| DVec3::new(s[0][l], s[1][l], s[2][l]);
-            let t = term(at(&xa), at(&xb), at(&va), at(&vb));
+            let (pa, pb) = (at(&xa), at(&xb));
+            let t = term(pa, pb, at(&va), at(&vb));
             for k in 0..K {
                 terms[k][l] = t[k];
+            }
+            if LONGEST {
+                longest_lanes[l] = max(longest_lanes[l], (pa - pb).length_squared());
             }
         }
         for k in 0..K {
@@ -358,10 +389,17 @@ pub fn spring_terms<const K: usize>(
     let rest = if last.is_some() { n..n } else { full..n };
     for c in rest {
         let at = |s: [&[f64]; 3]| DVec3::new(s[0][c], s[1][c], s[2][c]);
-        let t = term(at(xa), at(xb), at(va), at(vb));
+        let (pa, pb) = (at(xa), at(xb));
+        let t = term(pa, pb, at(va), at(vb));
         for k in 0..K {
             out[k][c] = t[k];
         }
+        if LONGEST {
+            longest_lanes[0] = max(longest_lanes[0], (pa - pb).length_squared());
+        }
+    }
+    if LONGEST {
+        *longest = longest_lanes.into_iter().fold(*longest, max);
     }
 }
 
@@ -863,11 +901,12 @@ fn step_block<K: RowMethod>(
     for r in halo..(halo + RING).min(h) {
         wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING]);
     }
+    let stretch2 = bounds.filter(|b| b.checks_stretch()).map(StateBounds::max_stretch_squared);
     for r in halo..end_row {
         if let Some(bounds) = bounds {
-            within &= wide.ring_row_within(stencil, bounds, r, scratch);
+            within &= wide.ring_particles_within(bounds, r, w, scratch);
         }
-        wide.spring_rows(stencil, method, r, scratch);
+        within &= wide.spring_rows(stencil, method, r, scratch, stretch2);
         if r >= first_row {
             wide.gather_row(stencil, method, r, scratch);
             let row = (r - first_row) * w;
@@ -953,9 +992,12 @@ impl Wide {
 /// For each stage, its baseline and AVX-512F builds and the dispatch between them.
 macro_rules! stage {
     ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*)) => {
+        stage!($stage, $baseline, $avx512, ($($arg: $ty),*) -> ());
+    };
+    ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
-        fn $baseline<K: RowMethod>($($arg: $ty),*) {
+        fn $baseline<K: RowMethod>($($arg: $ty),*) -> $ret {
             $stage($($arg),*)
         }
 
@@ -963,14 +1005,14 @@ macro_rules! stage {
         #[target_feature(enable = "avx2,avx512f")]
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
-        unsafe fn $avx512<K: RowMethod>($($arg: $ty),*) {
+        unsafe fn $avx512<K: RowMethod>($($arg: $ty),*) -> $ret {
             $stage($($arg),*)
         }
 
         impl Wide {
             #[inline(always)]
             #[allow(clippy::too_many_arguments)]
-            fn $stage<K: RowMethod>(self, $($arg: $ty),*) {
+            fn $stage<K: RowMethod>(self, $($arg: $ty),*) -> $ret {
                 #[cfg(target_arch = "x86_64")]
                 if self.0 {
                     // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
@@ -983,7 +1025,7 @@ macro_rules! stage {
 }
 
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow));
-stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
@@ -1019,65 +1061,38 @@ impl Wide {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx512f")]
 #[inline(never)]
-unsafe fn ring_row_within_avx512(
-    stencil: &GridStencil,
-    bounds: &StateBounds,
-    r: usize,
-    scratch: &BlockScratch,
-) -> bool {
-    ring_row_within(stencil, bounds, r, scratch)
+unsafe fn ring_particles_within_avx512(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
+    ring_particles_within(bounds, r, w, scratch)
 }
 
 #[inline(never)]
-fn ring_row_within_baseline(stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
-    ring_row_within(stencil, bounds, r, scratch)
+fn ring_particles_within_baseline(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
+    ring_particles_within(bounds, r, w, scratch)
 }
 
 impl Wide {
-    /// [`ring_row_within`] in its AVX-512F build where the CPU has it.
-    fn ring_row_within(self, stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
+    /// [`ring_particles_within`] in its AVX-512F build where the CPU has it.
+    fn ring_particles_within(self, bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
         #[cfg(target_arch = "x86_64")]
         if self.0 {
             // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
-            return unsafe { ring_row_within_avx512(stencil, bounds, r, scratch) };
+            return unsafe { ring_particles_within_avx512(bounds, r, w, scratch) };
         }
-        ring_row_within_baseline(stencil, bounds, r, scratch)
+        ring_particles_within_baseline(bounds, r, w, scratch)
     }
 }
 
-/// Whether the particles of row `r` and the springs starting on it keep within `bounds`,
-/// read from the state ring (rows `r..=r + 2` loaded, as for [`spring_rows`]): the check of
-/// [`StencilRunner::steps_within`] on rows already in structure-of-arrays form. The
-/// predicates of [`StateBounds::holds`].
+/// Whether the particles of row `r` (of width `w`) keep within `bounds`, read from the state
+/// ring, where they are already in structure-of-arrays form: the particle check of
+/// [`StencilRunner::steps_within`] (its stretch check runs in [`spring_rows`]). The predicate
+/// of [`StateBounds::holds`].
 #[inline(always)]
-fn ring_row_within(stencil: &GridStencil, bounds: &StateBounds, r: usize, scratch: &BlockScratch) -> bool {
-    let (w, h) = (stencil.width, stencil.height);
-    let row = &scratch.state[r % RING];
-    let ([x, y, z], [vx, vy, vz]) = row.columns(0..w);
+fn ring_particles_within(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
+    let ([x, y, z], [vx, vy, vz]) = scratch.state[r % RING].columns(0..w);
     let speed2 = bounds.max_speed_squared();
-    let breaks = any_column([x, y, z, vx, vy, vz], |[x, y, z, vx, vy, vz]| {
+    !any_column([x, y, z, vx, vy, vz], |[x, y, z, vx, vy, vz]| {
         !StateBounds::particle_within(DVec3::new(x, y, z), DVec3::new(vx, vy, vz), speed2)
-    });
-    if breaks || !bounds.checks_stretch() {
-        return !breaks;
-    }
-    let stretch2 = bounds.max_stretch_squared();
-    for d in stencil.directions.iter().filter(|d| r + d.dr < h) {
-        let cols = d.columns(w);
-        let b_first = (cols.start as isize + d.dc) as usize;
-        let n = cols.len();
-        let ([xa, ya, za], _) = row.columns(cols);
-        let ([xb, yb, zb], _) = scratch.state[(r + d.dr) % RING].columns(b_first..b_first + n);
-        // Every particle of row `r` is finite here; a NaN on row `r + 1` or `r + 2` may hide in
-        // the maximum, but its own row's check fails.
-        let longest = max_column([xa, ya, za, xb, yb, zb], |[xa, ya, za, xb, yb, zb]| {
-            DVec3::new(xa, ya, za).distance_squared(DVec3::new(xb, yb, zb))
-        });
-        if StateBounds::length_squared_too_long(longest, d.class.rest_length, stretch2) {
-            return false;
-        }
-    }
-    true
+    })
 }
 
 /// Whether `test` holds for any column of the six rows `rows` (of one length), in chunks of
@@ -1104,29 +1119,6 @@ fn any_column(rows: [&[f64]; 6], test: impl Fn([f64; 6]) -> bool) -> bool {
         any |= hits.iter().fold(false, |a, &h| a | h);
     }
     any
-}
-
-/// The largest `value` over the columns of the six rows `rows` (of one length; `-inf` for
-/// none), vectorised as [`any_column`]. A NaN value may be skipped.
-#[inline(always)]
-fn max_column(rows: [&[f64]; 6], value: impl Fn([f64; 6]) -> f64) -> f64 {
-    let n = rows[0].len();
-    let max = |a: f64, b: f64| if b > a { b } else { a };
-    if n < CHUNK {
-        return (0..n).fold(f64::NEG_INFINITY, |m, c| {
-            max(m, value([rows[0][c], rows[1][c], rows[2][c], rows[3][c], rows[4][c], rows[5][c]]))
-        });
-    }
-    let last = n - CHUNK;
-    let mut largest = [f64::NEG_INFINITY; CHUNK];
-    for c0 in (0..last).step_by(CHUNK).chain([last]) {
-        let lane = |k: usize| -> &[f64; CHUNK] { rows[k][c0..c0 + CHUNK].try_into().expect("a full chunk") };
-        let (a, b, c, d, e, f) = (lane(0), lane(1), lane(2), lane(3), lane(4), lane(5));
-        for l in 0..CHUNK {
-            largest[l] = max(largest[l], value([a[l], b[l], c[l], d[l], e[l], f[l]]));
-        }
-    }
-    largest.into_iter().fold(f64::NEG_INFINITY, max)
 }
 
 /// Whether rows `rows` of `state` keep within `bounds`: their particles, and the springs that
@@ -1196,9 +1188,18 @@ fn update_row<K: RowMethod>(
 }
 
 /// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
-/// direction whose springs from row `r` would leave the grid).
+/// direction whose springs from row `r` would leave the grid). With `max_stretch_squared`
+/// (see [`StateBounds`]), returns whether every one of those springs is short enough;
+/// otherwise true.
 #[inline(always)]
-fn spring_rows<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch) {
+fn spring_rows<K: RowMethod>(
+    stencil: &GridStencil,
+    method: &K,
+    r: usize,
+    scratch: &mut BlockScratch,
+    max_stretch_squared: Option<f64>,
+) -> bool {
+    let mut within = true;
     let (w, h) = (stencil.width, stencil.height);
     let slot = r % RING;
     let rows = scratch.channels * 3;
@@ -1220,8 +1221,16 @@ fn spring_rows<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratc
         }
         let b_first = (cols.start as isize + dir.dc) as usize;
         let (a, b) = (&scratch.state[slot], &scratch.state[(r + dir.dr) % RING]);
-        method.spring_row(d, a, b, cols, b_first, out);
+        match max_stretch_squared {
+            Some(stretch2) => {
+                let mut longest = f64::NEG_INFINITY;
+                method.spring_row(d, a, b, cols, b_first, out, Some(&mut longest));
+                within &= !StateBounds::length_squared_too_long(longest, dir.class.rest_length, stretch2);
+            }
+            None => method.spring_row(d, a, b, cols, b_first, out, None),
+        }
     }
+    within
 }
 
 /// Stage 3: the sums of every particle of row `r`, in the stencil's order.
@@ -1403,6 +1412,7 @@ mod tests {
             _: std::ops::Range<usize>,
             _: usize,
             out: &mut [&mut [f64]],
+            _: Option<&mut f64>,
         ) {
             for row in out.iter_mut() {
                 row.fill(0.0);

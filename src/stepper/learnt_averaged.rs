@@ -459,9 +459,10 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         a_cols: std::ops::Range<usize>,
         b_first: usize,
         out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
     ) {
         let f = self.frames[direction];
-        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, longest, |xa, xb, va, vb| {
             // One frame for both ends: from the end, `d` and `u` are negated exactly, so its
             // velocity along the spring is `σ v_b·(−u) = −(σ v_b·u)` and its terms
             // `σ⁻¹Δ (−u) = −(σ⁻¹Δ u)`: the gather subtracts `σ⁻¹Δ u`. Both are exact, and save

@@ -393,9 +393,10 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
         a_cols: std::ops::Range<usize>,
         b_first: usize,
         out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
     ) {
         let frame = self.frames[direction];
-        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, longest, |xa, xb, va, vb| {
             let (s, t) = lk::superposed_term(self.model, self.train_dt, xa - xb, va - vb, frame);
             [s.x, s.y, s.z, t.x, t.y, t.z]
         });

@@ -327,9 +327,10 @@ impl RowMethod for SpringForceRows {
         a_cols: std::ops::Range<usize>,
         b_first: usize,
         out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
     ) {
         let kernels::SpringClass { rest_length, stiffness, damping } = self.classes[direction];
-        grid_stencil::spring_terms(a, b, a_cols, b_first, out, |xa, xb, va, vb| {
+        grid_stencil::spring_terms(a, b, a_cols, b_first, out, longest, |xa, xb, va, vb| {
             crate::forces::spring_force(xa, xb, va, vb, rest_length, stiffness, damping).to_array()
         });
     }
