@@ -251,3 +251,29 @@ fn pinned_position_from_a_scene_file_is_honoured() {
         assert_eq!(t.frame(f)[4], glam::DVec3::new(3.0, 0.5, 0.0));
     }
 }
+
+/// `--threads N` runs on N threads: the same trajectory, bit for bit, whatever N, and the
+/// divergence found at the same step; 0 is refused by the parser, naming the flag.
+#[test]
+fn threads_flag_gives_the_same_bits_on_any_count() {
+    let dir = tempfile::tempdir().unwrap();
+    for threads in ["1", "2", "3"] {
+        let out = format!("run-{threads}.csv");
+        let o =
+            regcloth(&["simulate", "cloth-48x40", "--frames", "5", "--threads", threads, "--out", &out], dir.path());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let read = |t: &str| std::fs::read(dir.path().join(format!("run-{t}.csv"))).unwrap();
+    assert_eq!(read("1"), read("2"));
+    assert_eq!(read("1"), read("3"));
+    let diverged: Vec<String> = ["1", "2"]
+        .iter()
+        .map(|t| {
+            let args = ["simulate", "cloth-48x40", "--stiffness", "1e7", "--frames", "50", "--threads", t];
+            let err = fails(&args, dir.path(), 3, &["diverged at step"]);
+            err.lines().next().unwrap_or_default().to_owned()
+        })
+        .collect();
+    assert_eq!(diverged[0], diverged[1]);
+    fails(&["simulate", "cloth-48x40", "--threads", "0"], dir.path(), 2, &["--threads", "'0'"]);
+}

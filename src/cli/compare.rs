@@ -28,6 +28,8 @@ pub struct Args {
     json: bool,
     #[command(flatten)]
     export: crate::cli::export_args::ExportArgs,
+    #[command(flatten)]
+    pub threads: crate::cli::threads_arg::ThreadsArg,
 }
 
 /// Runs `regcloth compare`.

@@ -27,6 +27,8 @@ pub struct Args {
     /// Print the result as JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    pub threads: crate::cli::threads_arg::ThreadsArg,
 }
 
 fn parse_settle(s: &str) -> Result<Settle, String> {

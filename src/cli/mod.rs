@@ -15,6 +15,7 @@ mod scene_args;
 mod scenes;
 mod simulate;
 mod stepper_args;
+mod threads_arg;
 mod view;
 
 use clap::{Parser, Subcommand};
@@ -54,13 +55,13 @@ enum Command {
 /// Runs the parsed command.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Reproduce(a) => reproduce::run(a),
+        Command::Reproduce(a) => a.threads.install(|| reproduce::run(a)),
         Command::Scenes(a) => scenes::run(a),
-        Command::Simulate(a) => simulate::run(a),
+        Command::Simulate(a) => a.threads.install(|| simulate::run(a)),
         Command::Generate(a) => generate::run(a),
         Command::Fit(a) => fit::run(a),
-        Command::Compare(a) => compare::run(a),
-        Command::Measure(a) => measure::run(a),
+        Command::Compare(a) => a.threads.install(|| compare::run(a)),
+        Command::Measure(a) => a.threads.install(|| measure::run(a)),
         Command::Render(a) => render::run(a),
         Command::View(a) => view::run(a),
         Command::Bench(a) => bench::run(a),

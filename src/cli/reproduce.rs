@@ -20,6 +20,8 @@ pub struct Args {
     /// Run only these parts: comma-separated table1, table2, figure2, table3, figure3, stability.
     #[arg(long, value_name = "LIST")]
     only: Option<String>,
+    #[command(flatten)]
+    pub threads: crate::cli::threads_arg::ThreadsArg,
 }
 
 /// Runs `regcloth reproduce`.

@@ -42,6 +42,8 @@ pub struct Args {
     max_energy_gain: Option<f64>,
     #[command(flatten)]
     export: crate::cli::export_args::ExportArgs,
+    #[command(flatten)]
+    pub threads: crate::cli::threads_arg::ThreadsArg,
 }
 
 impl Args {
