@@ -39,11 +39,26 @@ fn json_has_one_object_per_case_with_the_documented_fields() {
         assert_eq!(v["scene"], "warp-cloth-32");
         assert_eq!(v["strategy"], "stencil", "a grid cloth runs as a stencil: {v}");
         assert_eq!(v["samples"], 2);
+        assert_eq!(v["guarded"], false);
         let (step, frame) = (v["ms_per_step"].as_f64().unwrap(), v["ms_per_frame"].as_f64().unwrap());
         assert!(step > 0.0 && (frame / step - 16.0).abs() < 1e-9);
     }
     let methods: Vec<&str> = lines.iter().map(|v| v["method"].as_str().unwrap()).collect();
     assert_eq!(methods, ["msm-semi-implicit", "msm-semi-implicit", "learnt-superposed", "learnt-superposed"]);
+}
+
+/// `--guarded` times steps with the divergence guard's check, and says so.
+#[test]
+fn guarded_cases_say_so() {
+    let out = quick_warp_cloth_32("2", &["--json", "--guarded"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(v["guarded"], true, "{v}");
+        assert_eq!(v["finite"], true, "{v}");
+    }
+    assert_eq!(text.lines().count(), 2);
 }
 
 #[test]

@@ -9,7 +9,8 @@
 //!
 //! A frame is the scene's substeps in one `Stepper::steps` call, as a user steps a frame
 //! (and as Warp's benchmark launches a frame's substeps): a threaded stepper keeps its
-//! threads for the whole frame. Only the steps are timed: no divergence guard, no recording.
+//! threads for the whole frame. Only the steps are timed: no recording, and no divergence
+//! guard unless [`Timing::guarded`] asks for its check.
 //! A result also says whether the state was still finite at the end, so a diverging
 //! (meaningless) timing shows.
 //!
