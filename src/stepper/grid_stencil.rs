@@ -584,9 +584,11 @@ impl StencilRunner {
     /// on a virtual machine costs as much as a small grid's step; threads that spin between
     /// steps are ready at once.
     ///
-    /// The check needs no barrier of its own: after step `k + 1` each thread checks its rows
-    /// of the state step `k + 1` read (which step `k + 2`, writing the other buffer, leaves
-    /// intact), and all threads see at the next barrier whether any of them found a break.
+    /// The check needs no barrier of its own. In step `k` each thread checks its rows of the
+    /// state the step reads (state `k`, which step `k − 1` wrote), as it loads them. The step
+    /// writes the other buffer, so state `k` is still intact at the barrier that ends step `k`,
+    /// where every thread sees whether any of them found a break, and all stop together. The
+    /// state of the last step is checked after it, in a pass of its own.
     ///
     /// [`Stepper::steps_within`]: super::Stepper::steps_within
     #[must_use]
@@ -989,15 +991,22 @@ impl Wide {
     }
 }
 
-/// For each stage, its baseline and AVX-512F builds and the dispatch between them.
+/// For each stage, its baseline and AVX-512F builds and the dispatch between them (a stage
+/// generic over its [`RowMethod`] `K`, or with `plain`, one that is not).
 macro_rules! stage {
     ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*)) => {
         stage!($stage, $baseline, $avx512, ($($arg: $ty),*) -> ());
     };
     ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+        stage!(@build [K: RowMethod] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
+    };
+    (plain $stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+        stage!(@build [] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
+    };
+    (@build [$($generics:tt)*] $stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
-        fn $baseline<K: RowMethod>($($arg: $ty),*) -> $ret {
+        fn $baseline<$($generics)*>($($arg: $ty),*) -> $ret {
             $stage($($arg),*)
         }
 
@@ -1005,14 +1014,14 @@ macro_rules! stage {
         #[target_feature(enable = "avx2,avx512f")]
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
-        unsafe fn $avx512<K: RowMethod>($($arg: $ty),*) -> $ret {
+        unsafe fn $avx512<$($generics)*>($($arg: $ty),*) -> $ret {
             $stage($($arg),*)
         }
 
         impl Wide {
             #[inline(always)]
             #[allow(clippy::too_many_arguments)]
-            fn $stage<K: RowMethod>(self, $($arg: $ty),*) -> $ret {
+            fn $stage<$($generics)*>(self, $($arg: $ty),*) -> $ret {
                 #[cfg(target_arch = "x86_64")]
                 if self.0 {
                     // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
@@ -1029,58 +1038,8 @@ stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridSte
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f")]
-#[inline(never)]
-unsafe fn rows_within_avx512(
-    stencil: &GridStencil,
-    bounds: &StateBounds,
-    state: State<'_>,
-    rows: Range<usize>,
-) -> bool {
-    rows_within(stencil, bounds, state, rows)
-}
-
-#[inline(never)]
-fn rows_within_baseline(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
-    rows_within(stencil, bounds, state, rows)
-}
-
-impl Wide {
-    /// [`rows_within`] in its AVX-512F build where the CPU has it.
-    fn rows_within(self, stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.0 {
-            // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
-            return unsafe { rows_within_avx512(stencil, bounds, state, rows) };
-        }
-        rows_within_baseline(stencil, bounds, state, rows)
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f")]
-#[inline(never)]
-unsafe fn ring_particles_within_avx512(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
-    ring_particles_within(bounds, r, w, scratch)
-}
-
-#[inline(never)]
-fn ring_particles_within_baseline(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
-    ring_particles_within(bounds, r, w, scratch)
-}
-
-impl Wide {
-    /// [`ring_particles_within`] in its AVX-512F build where the CPU has it.
-    fn ring_particles_within(self, bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.0 {
-            // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
-            return unsafe { ring_particles_within_avx512(bounds, r, w, scratch) };
-        }
-        ring_particles_within_baseline(bounds, r, w, scratch)
-    }
-}
+stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
+stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool);
 
 /// Whether the particles of row `r` (of width `w`) keep within `bounds`, read from the state
 /// ring, where they are already in structure-of-arrays form: the particle check of
