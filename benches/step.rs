@@ -3,13 +3,15 @@
 //!
 //! Benchmark ids are `step/<scene>/<method>/<threads>t` (one `Stepper::step`) and
 //! `frame/<scene>/<method>/<threads>t` (one `Stepper::steps` call of the scene's 16 substeps,
-//! which keeps its threads for the frame). Each runs in a dedicated rayon pool of that many
+//! which keeps its threads for the frame) and `frame_guarded/warp-cloth-128/<method>/<threads>t`
+//! (a frame with each state checked, as `Simulation::run` steps). Each runs in a dedicated rayon pool of that many
 //! threads. `regcloth bench` covers the same cases plus the 512² and 1024² cloths,
 //! with a table and JSON output.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use regcloth::experiments::bench::{all_threads, thread_pool, Method};
 use regcloth::scene;
+use regcloth::stepper::StateBounds;
 use std::time::Duration;
 
 fn step(c: &mut Criterion) {
@@ -63,5 +65,31 @@ fn frame(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, step, frame);
+/// Frames as `Simulation::run` steps them: each state checked against the divergence
+/// guard's bounds (set where no state reaches them, so every frame runs whole).
+fn frame_guarded(c: &mut Criterion) {
+    let mut group = c.benchmark_group("frame_guarded");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    let bounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
+    let mut threads = vec![1, all_threads()];
+    threads.dedup();
+    let spec = scene::load("warp-cloth-128").expect("built-in scene");
+    let system = spec.build().expect("valid scene");
+    group.throughput(Throughput::Elements((system.springs.len() * spec.substeps) as u64));
+    for method in [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed] {
+        for &t in &threads {
+            let pool = thread_pool(t).expect("thread pool");
+            let mut sys = system.clone();
+            let mut stepper = method.stepper(&spec, &sys).expect("stepper");
+            stepper.prepare(&sys, spec.dt).expect("prepare");
+            let id = BenchmarkId::new(format!("warp-cloth-128/{}", method.name()), format!("{t}t"));
+            group.bench_function(id, |b| {
+                pool.install(|| b.iter(|| stepper.steps_within(&mut sys, spec.dt, spec.substeps, Some(&bounds))))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, step, frame, frame_guarded);
 criterion_main!(benches);
