@@ -271,13 +271,13 @@ pub trait RowMethod: Sync {
     const RING_HOLDS_STATE: bool = true;
 
     /// Vector terms each spring writes (each one three rows, x, y and z).
-    fn channels(&self) -> usize;
+    const CHANNELS: usize;
     /// The first channel a spring's end sums (with a minus sign); a particle at the spring's
-    /// start sums channels `0..sums()` (with a plus sign). 0 when the end's terms are the
+    /// start sums channels `0..SUMS` (with a plus sign). 0 when the end's terms are the
     /// negated start's.
-    fn end_channel(&self) -> usize;
+    const END_CHANNEL: usize;
     /// Vector sums per particle.
-    fn sums(&self) -> usize;
+    const SUMS: usize;
 
     /// Stage 1: row `r` of `state` into `row` (default: a copy). `system` gives everything
     /// else (masses, pins, forces); its own positions and velocities are not to be read.
@@ -507,10 +507,11 @@ pub struct StencilRunner {
 }
 
 impl StencilRunner {
-    /// Prepares `stencil` (of `system`) for `method`'s channel counts, in blocks for the
-    /// current rayon pool.
+    /// Prepares `stencil` (of `system`) for the channel counts of the methods `K`, in blocks
+    /// for the current rayon pool.
     #[must_use]
-    pub fn new(system: &System, stencil: GridStencil, channels: usize, sums: usize) -> Self {
+    pub fn new<K: RowMethod>(system: &System, stencil: GridStencil) -> Self {
+        let (channels, sums) = (K::CHANNELS, K::SUMS);
         assert!(channels <= MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
         StencilRunner {
@@ -845,18 +846,16 @@ impl SpinBarrier {
 /// [`Strategy::Auto`](super::Strategy::Auto) or [`Strategy::Stencil`](super::Strategy::Stencil)
 /// finds a stencil, `None` where another method should run, an error where the stencil was
 /// asked for and the system has none.
-pub fn runner_for(
+pub fn runner_for<K: RowMethod>(
     system: &System,
     strategy: super::Strategy,
-    channels: usize,
-    sums: usize,
 ) -> crate::error::Result<Option<StencilRunner>> {
     use super::Strategy;
     if !matches!(strategy, Strategy::Auto | Strategy::Stencil) {
         return Ok(None);
     }
     match GridStencil::detect(system) {
-        Ok(stencil) => Ok(Some(StencilRunner::new(system, stencil, channels, sums))),
+        Ok(stencil) => Ok(Some(StencilRunner::new::<K>(system, stencil))),
         Err(why) if strategy == Strategy::Stencil => Err(crate::error::Error::invalid("strategy", "stencil", why)),
         Err(_) => Ok(None),
     }
@@ -910,7 +909,7 @@ fn step_block<K: RowMethod>(
         }
         within &= wide.spring_rows(stencil, method, r, scratch, stretch2);
         if r >= first_row {
-            wide.gather_row(stencil, method, r, scratch);
+            wide.gather_row::<K>(stencil, r, scratch);
             let row = (r - first_row) * w;
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
             if scratch.stream {
@@ -998,16 +997,16 @@ macro_rules! stage {
         stage!($stage, $baseline, $avx512, ($($arg: $ty),*) -> ());
     };
     ($stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
-        stage!(@build [K: RowMethod] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
+        stage!(@build [K: RowMethod] [K] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
     };
     (plain $stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
-        stage!(@build [] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
+        stage!(@build [] [] $stage, $baseline, $avx512, ($($arg: $ty),*) -> $ret);
     };
-    (@build [$($generics:tt)*] $stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
+    (@build [$($generics:tt)*] [$($names:tt)*] $stage:ident, $baseline:ident, $avx512:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty) => {
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
         fn $baseline<$($generics)*>($($arg: $ty),*) -> $ret {
-            $stage($($arg),*)
+            $stage::<$($names)*>($($arg),*)
         }
 
         #[cfg(target_arch = "x86_64")]
@@ -1015,7 +1014,7 @@ macro_rules! stage {
         #[inline(never)]
         #[allow(clippy::too_many_arguments)]
         unsafe fn $avx512<$($generics)*>($($arg: $ty),*) -> $ret {
-            $stage($($arg),*)
+            $stage::<$($names)*>($($arg),*)
         }
 
         impl Wide {
@@ -1025,9 +1024,9 @@ macro_rules! stage {
                 #[cfg(target_arch = "x86_64")]
                 if self.0 {
                     // SAFETY: `Wide(true)` only when the CPU has AVX-512F and AVX2 (`Wide::detect`).
-                    return unsafe { $avx512($($arg),*) };
+                    return unsafe { $avx512::<$($names)*>($($arg),*) };
                 }
-                $baseline($($arg),*)
+                $baseline::<$($names)*>($($arg),*)
             }
         }
     };
@@ -1035,7 +1034,7 @@ macro_rules! stage {
 
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>) -> bool);
-stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch));
+stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
@@ -1198,10 +1197,10 @@ fn spring_rows<K: RowMethod>(
 /// `−1·t` is `−t` and `s + (−t)` is `s − t`); an entry whose spring row lies above the grid is a
 /// zero row.
 #[inline(always)]
-fn gather_row<K: RowMethod>(stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch) {
+fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
     let w = stencil.width;
     const ZERO_ROW: usize = usize::MAX;
-    let end_channel = method.end_channel();
+    let end_channel = K::END_CHANNEL;
     for (k_sum, sum) in scratch.sums.iter_mut().enumerate() {
         let sum = &mut sum[..w];
         sum.fill(0.0);
@@ -1354,15 +1353,9 @@ mod tests {
     struct PanicsOnRow(usize);
 
     impl RowMethod for PanicsOnRow {
-        fn channels(&self) -> usize {
-            1
-        }
-        fn end_channel(&self) -> usize {
-            0
-        }
-        fn sums(&self) -> usize {
-            1
-        }
+        const CHANNELS: usize = 1;
+        const END_CHANNEL: usize = 0;
+        const SUMS: usize = 1;
         fn spring_row(
             &self,
             _: usize,
@@ -1402,7 +1395,7 @@ mod tests {
         let n = sys.len();
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let outcome = pool.install(|| {
-            let mut runner = runner_for(&sys, crate::stepper::Strategy::Stencil, 1, 1).unwrap().unwrap();
+            let mut runner = runner_for::<PanicsOnRow>(&sys, crate::stepper::Strategy::Stencil).unwrap().unwrap();
             assert!(runner.blocks.len() == 2, "two blocks on two threads");
             let row = runner.block_rows + 3;
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {

@@ -123,7 +123,7 @@ impl<M: SpringModel> LearntAveraged<M> {
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
         self.stencil = None;
-        if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 4, 2)? {
+        if let Some(runner) = grid_stencil::runner_for::<AveragedRows<'_, M>>(system, self.strategy)? {
             let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
             let inv_valence = (0..system.len())
                 .map(|p| match system.adjacency.valence(p) {
@@ -412,17 +412,9 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     // The ring holds the state after the external step.
     const RING_HOLDS_STATE: bool = false;
 
-    fn channels(&self) -> usize {
-        4
-    }
-
-    fn end_channel(&self) -> usize {
-        2
-    }
-
-    fn sums(&self) -> usize {
-        2
-    }
+    const CHANNELS: usize = 4;
+    const END_CHANNEL: usize = 2;
+    const SUMS: usize = 2;
 
     /// The row's state after the external step: `v ← v + Δt (g + f_ext/m)`, `x ← x + Δt v`
     /// (the operations of [`external_step`]; pinned particles keep theirs).

@@ -114,7 +114,7 @@ impl<M: SpringModel> LearntSuperposed<M> {
 
     fn prepare_layout(&mut self, system: &System) -> Result<()> {
         self.stencil = None;
-        if let Some(runner) = grid_stencil::runner_for(system, self.strategy, 2, 2)? {
+        if let Some(runner) = grid_stencil::runner_for::<SuperposedRows<'_, M>>(system, self.strategy)? {
             let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
             self.stencil = Some((runner, frames));
             self.layout = None;
@@ -372,17 +372,9 @@ struct SuperposedRows<'a, M> {
 }
 
 impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
-    fn channels(&self) -> usize {
-        2
-    }
-
-    fn end_channel(&self) -> usize {
-        0
-    }
-
-    fn sums(&self) -> usize {
-        2
-    }
+    const CHANNELS: usize = 2;
+    const END_CHANNEL: usize = 0;
+    const SUMS: usize = 2;
 
     #[inline(always)]
     fn spring_row(

@@ -288,7 +288,7 @@ impl SemiImplicitEuler {
         self.layout =
             StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
         let method = SpringForceRows { classes: stencil.classes() };
-        self.stencil = Some((StencilRunner::new(system, stencil, 1, 1), method));
+        self.stencil = Some((StencilRunner::new::<SpringForceRows>(system, stencil), method));
         self.chosen = Some(Strategy::Stencil);
         self.spring_force.resize(0);
         self.next_position = Vec::new();
@@ -306,17 +306,9 @@ pub struct SpringForceRows {
 }
 
 impl RowMethod for SpringForceRows {
-    fn channels(&self) -> usize {
-        1
-    }
-
-    fn end_channel(&self) -> usize {
-        0
-    }
-
-    fn sums(&self) -> usize {
-        1
-    }
+    const CHANNELS: usize = 1;
+    const END_CHANNEL: usize = 0;
+    const SUMS: usize = 1;
 
     #[inline(always)]
     fn spring_row(
@@ -391,7 +383,7 @@ mod tests {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut s = sys.clone();
-                let mut runner = grid_stencil::runner_for(&s, Strategy::Stencil, 1, 1).unwrap().unwrap();
+                let mut runner = grid_stencil::runner_for::<SpringForceRows>(&s, Strategy::Stencil).unwrap().unwrap();
                 runner.set_streaming(stream);
                 let method = SpringForceRows { classes: runner.stencil().classes() };
                 for _ in 0..5 {
