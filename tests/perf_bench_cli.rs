@@ -61,6 +61,27 @@ fn guarded_cases_say_so() {
     assert_eq!(text.lines().count(), 2);
 }
 
+/// `--stages` adds the stage table (and `stage_ms_per_step` in JSON).
+#[test]
+fn stages_show_where_the_step_goes() {
+    let out = quick_warp_cloth_32("1", &["--stages"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let table = text.split("stages:").nth(1).unwrap_or_else(|| panic!("no stage table:\n{text}"));
+    for name in ["load", "springs", "gather", "update", "check", "msm-semi-implicit", "learnt-superposed"] {
+        assert!(table.contains(name), "{name} missing:\n{table}");
+    }
+    let out = quick_warp_cloth_32("1", &["--stages", "--json"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let st = &v["stage_ms_per_step"];
+        for key in ["load", "springs", "gather", "update", "check"] {
+            assert!(st[key].as_f64().is_some_and(|ms| ms >= 0.0), "{key} in {v}");
+        }
+    }
+}
+
 #[test]
 fn bad_flags_name_the_value() {
     let out = bench(&["--quick", "--threads", "0"]);

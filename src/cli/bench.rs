@@ -41,6 +41,10 @@ pub struct Args {
     /// bounds no state reaches, so the times include the check
     #[arg(long)]
     guarded: bool,
+    /// Also time each stage of a stencil step (load, springs, gather, update, check) in one
+    /// more sample, and print where the step's time goes (`stage_ms_per_step` in --json)
+    #[arg(long)]
+    stages: bool,
 }
 
 fn parse_threads(list: &[String]) -> anyhow::Result<Vec<usize>> {
@@ -73,6 +77,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         timing.min_sample_ms = ms;
     }
     timing.guarded = args.guarded;
+    timing.stages = args.stages;
     timing.check()?;
     let scenes: Vec<String> = if !args.scenes.is_empty() {
         args.scenes.clone()
@@ -123,6 +128,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "vs msm"
         );
     }
+    let mut staged: Vec<bench::CaseResult> = Vec::new();
     let mut one_thread: Vec<(String, Method, f64)> = Vec::new();
     // The reference's time per scene and thread count, for the `vs msm` column: each method's
     // step over the reference step of the same run.
@@ -163,6 +169,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             vs_reference,
             if r.finite { "" } else { "  (diverged: timing meaningless)" }
         );
+        if r.stage_ms_per_step.is_some() {
+            staged.push(r);
+        }
+    }
+    if !staged.is_empty() {
+        print_stages(&staged);
     }
     Ok(())
+}
+
+/// Where each step's time goes: the CPU time per step of each stage, summed over the
+/// threads, and its share.
+fn print_stages(results: &[bench::CaseResult]) {
+    println!();
+    println!("stages: CPU ms per step over all threads (share of the stages' sum)");
+    println!(
+        "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15}",
+        "scene", "method", "thr", "load", "springs", "gather", "update", "check"
+    );
+    for r in results {
+        let Some(st) = r.stage_ms_per_step else { continue };
+        let total = st.total().max(f64::MIN_POSITIVE);
+        let cell = |ms: f64| format!("{ms:.4} ({:>4.1}%)", 100.0 * ms / total);
+        println!(
+            "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15}",
+            r.scene,
+            r.method.name(),
+            r.threads,
+            cell(st.load),
+            cell(st.springs),
+            cell(st.gather),
+            cell(st.update),
+            cell(st.check)
+        );
+    }
 }

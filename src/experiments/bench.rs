@@ -24,7 +24,8 @@ use crate::error::{Error, Result};
 use crate::learning::{LinearSpring, TrainingFrame};
 use crate::scene::{self, SceneSpec};
 use crate::stepper::{
-    LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, StateBounds, Stepper, Strategy,
+    LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, StageTimes, StateBounds, Stepper,
+    Strategy,
 };
 use crate::system::System;
 use std::time::Instant;
@@ -138,11 +139,15 @@ pub struct Timing {
     /// reaches them (a timing is not cut short by a scene that the guard would stop).
     /// Default false.
     pub guarded: bool,
+    /// Whether, after the samples, one more sample's worth of frames runs with each stage of
+    /// the step timed ([`Stepper::time_stages`]), for [`CaseResult::stage_ms_per_step`].
+    /// Default false.
+    pub stages: bool,
 }
 
 impl Default for Timing {
     fn default() -> Self {
-        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0, guarded: false }
+        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0, guarded: false, stages: false }
     }
 }
 
@@ -150,7 +155,7 @@ impl Timing {
     /// The short timing of `--quick`: 3 samples of at least 5 ms after 20 ms of warm-up.
     #[must_use]
     pub fn quick() -> Self {
-        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0, guarded: false }
+        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0, guarded: false, stages: false }
     }
 
     /// Checks the fields.
@@ -215,6 +220,45 @@ pub struct CaseResult {
     pub strategy: Option<&'static str>,
     /// Whether every step's state was checked ([`Timing::guarded`]).
     pub guarded: bool,
+    /// CPU time per step in each stage, summed over the threads ([`Timing::stages`]; `None`
+    /// when not asked for, or for a stepper whose step has no stages).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stage_ms_per_step: Option<StageMs>,
+}
+
+/// CPU time per step in each stage of a stencil step ([`StageTimes`] over the steps, summed
+/// over the threads), ms.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StageMs {
+    /// Loading the rows (with the averaged assembly's external step).
+    pub load: f64,
+    /// The spring terms.
+    pub springs: f64,
+    /// The per-particle sums.
+    pub gather: f64,
+    /// The rows' updates.
+    pub update: f64,
+    /// The divergence bounds' checks (with `guarded`).
+    pub check: f64,
+}
+
+impl StageMs {
+    fn per_step(t: StageTimes, steps: usize) -> Self {
+        let ms = |s: f64| s * 1e3 / steps.max(1) as f64;
+        StageMs {
+            load: ms(t.load),
+            springs: ms(t.springs),
+            gather: ms(t.gather),
+            update: ms(t.update),
+            check: ms(t.check),
+        }
+    }
+
+    /// The sum of the stages, ms.
+    #[must_use]
+    pub fn total(&self) -> f64 {
+        self.load + self.springs + self.gather + self.update + self.check
+    }
 }
 
 /// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
@@ -258,8 +302,8 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     let mut stepper = case.method.stepper(&spec, &system)?;
     let pool = thread_pool(case.threads)?;
     let dt = spec.dt;
-    type Timed = (Vec<f64>, usize, Option<&'static str>);
-    let (samples, steps_per_sample, strategy) = pool.install(|| -> Result<Timed> {
+    type Timed = (Vec<f64>, usize, Option<&'static str>, Option<StageMs>);
+    let (samples, steps_per_sample, strategy, stages) = pool.install(|| -> Result<Timed> {
         stepper.prepare(&system, dt)?;
         let strategy = stepper.strategy().map(|s| s.name());
         // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
@@ -268,14 +312,14 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         // Bounds no state reaches, checked at the cost of real ones: both passes run.
         let bounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
         let bounds = timing.guarded.then_some(&bounds);
-        let mut frame = |system: &mut System| {
+        let frame = |stepper: &mut Box<dyn Stepper>, system: &mut System| {
             let _never_broken = stepper.steps_within(system, dt, substeps, bounds);
         };
         // Warm-up: caches, page faults, thread wake-up, and a first estimate of a frame.
         let start = Instant::now();
         let mut frames = 0usize;
         loop {
-            frame(&mut system);
+            frame(&mut stepper, &mut system);
             frames += 1;
             if start.elapsed().as_secs_f64() * 1e3 >= timing.warmup_ms {
                 break;
@@ -288,11 +332,19 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         for _ in 0..timing.samples {
             let t = Instant::now();
             for _ in 0..frames_per_sample {
-                frame(&mut system);
+                frame(&mut stepper, &mut system);
             }
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }
-        Ok((samples, steps_per_sample, strategy))
+        let mut stages = None;
+        if timing.stages && stepper.time_stages(true) {
+            for _ in 0..frames_per_sample {
+                frame(&mut stepper, &mut system);
+            }
+            stages = stepper.stage_times().map(|t| StageMs::per_step(t, steps_per_sample));
+            stepper.time_stages(false);
+        }
+        Ok((samples, steps_per_sample, strategy, stages))
     })?;
     let ps = &system.particles;
     let finite = ps.position.iter().chain(&ps.velocity).all(|x| x.is_finite());
@@ -316,6 +368,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         finite,
         strategy,
         guarded: timing.guarded,
+        stage_ms_per_step: stages,
     })
 }
 
@@ -397,7 +450,7 @@ mod tests {
     #[test]
     fn a_quick_case_reports_consistent_fields() {
         let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 2 };
-        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false };
+        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: false };
         let r = run_case(&case, &timing).unwrap();
         assert_eq!(r.particles, 32 * 32);
         assert_eq!(r.samples, 3);
@@ -411,11 +464,18 @@ mod tests {
 
     #[test]
     fn every_method_runs_a_quick_case() {
-        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true };
+        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true, stages: true };
         for method in Method::ALL {
             let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
             let r = run_case(&case, &timing).unwrap();
             assert!(r.finite && r.guarded && r.ms_per_step > 0.0, "{method}");
+            // The stencil's steps have stages; the other strategies' steps do not.
+            let stencil = r.strategy == Some("stencil");
+            assert_eq!(r.stage_ms_per_step.is_some(), stencil, "{method}: {:?}", r.strategy);
+            if let Some(st) = r.stage_ms_per_step {
+                assert!(st.springs > 0.0 && st.gather > 0.0 && st.update > 0.0 && st.check > 0.0, "{method}: {st:?}");
+                assert!(st.total() < 10.0 * r.ms_per_step, "{method}: {st:?} for {} ms a step", r.ms_per_step);
+            }
         }
     }
 

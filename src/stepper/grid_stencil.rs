@@ -430,6 +430,9 @@ pub struct BlockScratch {
     /// A row of the next state, before it is streamed.
     out_x: Vec<DVec3>,
     out_v: Vec<DVec3>,
+    /// Whether each stage is timed ([`StencilRunner::time_stages`]), and its times so far.
+    timing: bool,
+    stage_ns: [u64; STAGES],
 }
 
 impl Clone for BlockScratch {
@@ -443,6 +446,8 @@ impl Clone for BlockScratch {
             channels: self.channels,
             width: w,
             stream: self.stream,
+            timing: self.timing,
+            stage_ns: [0; STAGES],
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
         }
@@ -464,6 +469,8 @@ impl BlockScratch {
             zeros: vec![0.0; w],
             channels,
             width: w,
+            timing: false,
+            stage_ns: [0; STAGES],
         }
     }
 
@@ -492,6 +499,73 @@ fn ring_offset(
 /// starts a cache line and a vector load of unshifted columns never splits across two.
 fn padded(width: usize) -> usize {
     (LINE + width + MAX_COL_OFFSET).next_multiple_of(LINE)
+}
+
+/// The stages of [`step_block`] that [`StageTimes`] times, in its order.
+const STAGES: usize = 5;
+const LOAD: usize = 0;
+const SPRINGS: usize = 1;
+const GATHER: usize = 2;
+const UPDATE: usize = 3;
+const CHECK: usize = 4;
+
+/// Time spent in each stage of the stencil's steps since [`StencilRunner::time_stages`]
+/// turned timing on, summed over the blocks (so over the threads: CPU time, not wall time).
+/// `regcloth bench --stages` prints it. Timing reads the clock about five times a row, which
+/// costs a few percent of a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    /// Stage 1, the rows' loads (with the averaged assembly's external step), s.
+    pub load: f64,
+    /// Stage 2, the spring terms (with the fused stretch check), s.
+    pub springs: f64,
+    /// Stage 3, the per-particle sums, s.
+    pub gather: f64,
+    /// Stage 4, the rows' updates (with the streamed copy of large grids), s.
+    pub update: f64,
+    /// The divergence bounds' particle checks and the passes of their own, s.
+    pub check: f64,
+}
+
+impl StageTimes {
+    fn from_ns(ns: [u64; STAGES]) -> Self {
+        let s = |k: usize| ns[k] as f64 * 1e-9;
+        StageTimes { load: s(LOAD), springs: s(SPRINGS), gather: s(GATHER), update: s(UPDATE), check: s(CHECK) }
+    }
+
+    /// The sum of the stages, s.
+    #[must_use]
+    pub fn total(&self) -> f64 {
+        self.load + self.springs + self.gather + self.update + self.check
+    }
+}
+
+/// Laps of the stages of one [`step_block`], when timed.
+struct StageClock {
+    last: Option<std::time::Instant>,
+    ns: [u64; STAGES],
+}
+
+impl StageClock {
+    fn start(on: bool) -> Self {
+        StageClock { last: on.then(std::time::Instant::now), ns: [0; STAGES] }
+    }
+
+    /// Charges the time since the previous lap to `stage`.
+    #[inline(always)]
+    fn lap(&mut self, stage: usize) {
+        if let Some(last) = self.last {
+            let now = std::time::Instant::now();
+            self.ns[stage] += (now - last).as_nanos() as u64;
+            self.last = Some(now);
+        }
+    }
+
+    fn add_to(&self, total: &mut [u64; STAGES]) {
+        for (t, ns) in total.iter_mut().zip(self.ns) {
+            *t += ns;
+        }
+    }
 }
 
 /// A grid stencil with everything a stepper needs to run it: the row blocks, their scratch
@@ -531,6 +605,25 @@ impl StencilRunner {
         for block in &mut self.blocks {
             block.stream = on;
         }
+    }
+
+    /// Turns the timing of each stage on (from zero) or off.
+    pub fn time_stages(&mut self, on: bool) {
+        for block in &mut self.blocks {
+            (block.timing, block.stage_ns) = (on, [0; STAGES]);
+        }
+    }
+
+    /// The stage times since timing was turned on.
+    #[must_use]
+    pub fn stage_times(&self) -> StageTimes {
+        let mut ns = [0; STAGES];
+        for block in &self.blocks {
+            for (t, b) in ns.iter_mut().zip(block.stage_ns) {
+                *t += b;
+            }
+        }
+        StageTimes::from_ns(ns)
     }
 
     /// The stencil.
@@ -635,15 +728,20 @@ impl StencilRunner {
             let barrier = SpinBarrier::new(count);
             // The verdict of block `b` on state `k`: `step_block`'s, as it loaded the state,
             // or a pass of its own.
-            let judge = |k: usize, b: usize, fused: bool| {
+            let judge = |k: usize, b: usize, fused: bool, scratch: &mut BlockScratch| {
                 let Some(bounds) = bounds else { return };
                 let within = if K::RING_HOLDS_STATE && k < n {
                     fused
                 } else {
+                    let mut clock = StageClock::start(scratch.timing);
                     // SAFETY: after the barrier of step `k − 1`, buffer `k % 2` is only read
                     // until the next barrier.
                     let state = unsafe { shared.state(k % 2) };
-                    wide.rows_within(stencil, bounds, state, b * rows..((b + 1) * rows).min(stencil.height))
+                    let own = b * rows..((b + 1) * rows).min(stencil.height);
+                    let within = wide.rows_within(stencil, bounds, state, own);
+                    clock.lap(CHECK);
+                    clock.add_to(&mut scratch.stage_ns);
+                    within
                 };
                 if !within && k > 0 {
                     // State `k` is step `k − 1`'s; the state before the first step is the
@@ -662,7 +760,7 @@ impl StencilRunner {
                     // own rows of the other; the barrier ends the step for all of them.
                     let (state, x, v) = unsafe { shared.step(k, b, rows * stencil.width) };
                     let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, check);
-                    judge(k, b, fused);
+                    judge(k, b, fused, scratch);
                     barrier.wait();
                     // Every thread judged state `k` before this barrier, so all threads agree;
                     // a break in a later state (a thread ahead) waits for the next barrier.
@@ -670,7 +768,7 @@ impl StencilRunner {
                         return;
                     }
                 }
-                judge(n, b, true);
+                judge(n, b, true, scratch);
             };
             if count == 1 {
                 run_block(0);
@@ -899,17 +997,22 @@ fn step_block<K: RowMethod>(
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     let mut within = true;
+    let mut clock = StageClock::start(scratch.timing);
     for r in halo..(halo + RING).min(h) {
         wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING]);
     }
+    clock.lap(LOAD);
     let stretch2 = bounds.filter(|b| b.checks_stretch()).map(StateBounds::max_stretch_squared);
     for r in halo..end_row {
         if let Some(bounds) = bounds {
             within &= wide.ring_particles_within(bounds, r, w, scratch);
+            clock.lap(CHECK);
         }
         within &= wide.spring_rows(stencil, method, r, scratch, stretch2);
+        clock.lap(SPRINGS);
         if r >= first_row {
             wide.gather_row::<K>(stencil, r, scratch);
+            clock.lap(GATHER);
             let row = (r - first_row) * w;
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
             if scratch.stream {
@@ -920,14 +1023,18 @@ fn step_block<K: RowMethod>(
             } else {
                 wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
             }
+            clock.lap(UPDATE);
         }
         if r + RING < h {
             wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING]);
+            clock.lap(LOAD);
         }
     }
     if scratch.stream {
         stream_fence();
+        clock.lap(UPDATE);
     }
+    clock.add_to(&mut scratch.stage_ns);
     within
 }
 
@@ -1294,6 +1401,34 @@ mod tests {
             out.push(sp.i[s] as usize, sp.j[s] as usize, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
         }
         out
+    }
+
+    /// Timing the stages changes no bit of the steps, and times every stage.
+    #[test]
+    fn timed_stages_give_the_same_bits() {
+        use crate::stepper::{SemiImplicitEuler, Stepper};
+        let mut sys = cloth("cloth-40x30");
+        for (p, v) in sys.particles.velocity.iter_mut().enumerate() {
+            *v = DVec3::new((p as f64 * 0.37).sin(), 0.1, (p as f64 * 0.11).cos());
+        }
+        let run = |timed: bool| {
+            let mut s = sys.clone();
+            let mut stepper = SemiImplicitEuler::default();
+            stepper.prepare(&s, 1e-3).unwrap();
+            assert!(stepper.time_stages(timed));
+            let bounds = StateBounds { max_speed: 1e3, max_stretch_ratio: 10.0 };
+            assert_eq!(stepper.steps_within(&mut s, 1e-3, 9, Some(&bounds)), None);
+            stepper.steps(&mut s, 1e-3, 4);
+            (s, stepper.stage_times().unwrap())
+        };
+        let ((plain, untimed), (timed, times)) = (run(false), run(true));
+        assert_eq!(untimed, StageTimes::default());
+        assert!(
+            [times.load, times.springs, times.gather, times.update, times.check].iter().all(|&t| t > 0.0),
+            "{times:?}"
+        );
+        let bits = |s: &System| s.particles.position.iter().map(|x| x.to_array().map(f64::to_bits)).collect::<Vec<_>>();
+        assert_eq!(bits(&plain), bits(&timed));
     }
 
     #[test]

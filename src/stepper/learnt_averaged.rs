@@ -46,7 +46,7 @@ use super::grid_stencil::{self, RowMethod, State, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
-use super::{StateBounds, Stepper, Strategy};
+use super::{StageTimes, StateBounds, Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
@@ -267,6 +267,14 @@ impl<M: SpringModel> Stepper for LearntAveraged<M> {
 
     fn strategy(&self) -> Option<Strategy> {
         self.chosen_strategy()
+    }
+
+    fn time_stages(&mut self, on: bool) -> bool {
+        self.stencil.as_mut().map(|st| &mut st.runner).map(|runner| runner.time_stages(on)).is_some()
+    }
+
+    fn stage_times(&self) -> Option<StageTimes> {
+        self.stencil.as_ref().map(|st| &st.runner).map(StencilRunner::stage_times)
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {

@@ -47,7 +47,7 @@ use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, ClassFrame, LearntLayout, SuperposedBlock};
-use super::{StateBounds, Stepper, Strategy};
+use super::{StageTimes, StateBounds, Stepper, Strategy};
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
@@ -258,6 +258,14 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
 
     fn strategy(&self) -> Option<Strategy> {
         self.chosen_strategy()
+    }
+
+    fn time_stages(&mut self, on: bool) -> bool {
+        self.stencil.as_mut().map(|(runner, _)| runner).map(|runner| runner.time_stages(on)).is_some()
+    }
+
+    fn stage_times(&self) -> Option<StageTimes> {
+        self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {

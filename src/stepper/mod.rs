@@ -27,6 +27,7 @@ mod semi_implicit_euler;
 mod state_bounds;
 
 pub use explicit_euler::ExplicitEuler;
+pub use grid_stencil::StageTimes;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
@@ -70,6 +71,19 @@ pub trait Stepper: Send {
     /// How `prepare` chose to run the step, for steppers that choose ([`Strategy`]); `None`
     /// for the others and before `prepare`.
     fn strategy(&self) -> Option<Strategy> {
+        None
+    }
+
+    /// Turns on (from zero) or off the timing of each stage of the steps, for steppers whose
+    /// step runs in stages (the grid stencil, [`Strategy::Stencil`]); returns whether this one
+    /// does. A later `prepare` turns it off.
+    fn time_stages(&mut self, _on: bool) -> bool {
+        false
+    }
+
+    /// The stage times since [`Stepper::time_stages`] turned timing on; `None` where the
+    /// step has no stages.
+    fn stage_times(&self) -> Option<StageTimes> {
         None
     }
 }

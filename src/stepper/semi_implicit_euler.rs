@@ -26,7 +26,7 @@
 
 use super::grid_stencil::{self, GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
-use super::{StateBounds, Stepper};
+use super::{StageTimes, StateBounds, Stepper};
 use crate::error::{Error, Result};
 use crate::system::System;
 use glam::DVec3;
@@ -205,6 +205,14 @@ impl Stepper for SemiImplicitEuler {
 
     fn strategy(&self) -> Option<Strategy> {
         self.chosen_strategy()
+    }
+
+    fn time_stages(&mut self, on: bool) -> bool {
+        self.stencil.as_mut().map(|(runner, _)| runner).map(|runner| runner.time_stages(on)).is_some()
+    }
+
+    fn stage_times(&self) -> Option<StageTimes> {
+        self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
