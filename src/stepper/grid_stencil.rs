@@ -412,7 +412,7 @@ pub const MAX_CHANNELS: usize = 4;
 /// Scratch of one block of rows: the state ring, the spring ring and one row of sums.
 ///
 /// Every step rewrites what it reads, and the padding must stay zero; where the spring rows
-/// start depends on the buffer's address (see [`ring_offset`]), so a clone is a fresh scratch
+/// start depends on the buffer's address (see `ring_offset`), so a clone is a fresh scratch
 /// of the same shape, not a copy of the buffer.
 #[derive(Debug, Default)]
 pub struct BlockScratch {

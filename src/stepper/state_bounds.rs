@@ -16,7 +16,11 @@
 use crate::system::System;
 use glam::DVec3;
 
-/// Bounds on positions, speeds and spring stretch. See the [module docs](self).
+/// Bounds on positions, speeds and spring stretch: the divergence guard's first three
+/// checks as a yes-or-no question, which [`Stepper::steps_within`](super::Stepper::steps_within)
+/// asks after every step. The guard and every stepper decide with the same two predicates,
+/// [`StateBounds::particle_within`] and [`StateBounds::spring_too_long`], so they agree on
+/// every state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StateBounds {
     /// Largest allowed particle speed, m/s; `inf` turns the speed bound off (non-finite
