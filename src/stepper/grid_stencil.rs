@@ -14,7 +14,7 @@
 //! # Stages of one step, per block of rows (blocks run in parallel)
 //!
 //! 1. **Load** the state of a row into a ring of three structure-of-arrays rows
-//!    (a spring starting on row `r` reaches at most row `r + 2`), [`RowMethod::load_row`].
+//!    (a spring starting on row `r` reaches at most row `r + 2`), then [`RowMethod::adjust_row`].
 //! 2. **Springs**: the terms of every spring starting on row `r`, one direction at a time, into
 //!    a ring of three spring rows per direction (padded with zeros where a spring does not
 //!    fit), [`RowMethod::spring_row`].
@@ -249,6 +249,14 @@ impl StateRow {
         }
     }
 
+    /// Copies the first `w` columns of `other`.
+    #[inline(always)]
+    pub fn copy_from(&mut self, other: &StateRow, w: usize) {
+        for (mine, theirs) in self.x.iter_mut().chain(&mut self.v).zip(other.x.iter().chain(&other.v)) {
+            mine[..w].copy_from_slice(&theirs[..w]);
+        }
+    }
+
     /// Columns `cols` of the row, per axis: `([x; 3], [v; 3])`.
     #[inline(always)]
     #[must_use]
@@ -264,10 +272,10 @@ impl StateRow {
 /// particle, then a per-particle update. Every method must reproduce its simple path's
 /// operations (see the module docs).
 pub trait RowMethod: Sync {
-    /// Whether [`RowMethod::load_row`] leaves the state as it is in the ring (a copy), so
-    /// that [`StencilRunner::steps_within`] can check the state there, as it is loaded. A
-    /// method that changes it (the averaged assembly's external step) is checked in a pass
-    /// of its own.
+    /// Whether [`RowMethod::adjust_row`] leaves the rows as they are (a copy of the state),
+    /// so that [`StencilRunner::steps_within`] can check the state in the ring, as it is
+    /// loaded. For a method that changes them (the averaged assembly's external step), each
+    /// row is copied first, as it is, into a small ring of its own that the check reads.
     const RING_HOLDS_STATE: bool = true;
 
     /// Vector terms each spring writes (each one three rows, x, y and z).
@@ -279,12 +287,12 @@ pub trait RowMethod: Sync {
     /// Vector sums per particle.
     const SUMS: usize;
 
-    /// Stage 1: row `r` of `state` into `row` (default: a copy). `system` gives everything
-    /// else (masses, pins, forces); its own positions and velocities are not to be read.
+    /// Stage 1, after the engine has copied row `r` of the state into `row`: what the method
+    /// changes in it before its springs are computed (default: nothing; see
+    /// [`RowMethod::RING_HOLDS_STATE`]). `system` gives everything else (masses, pins,
+    /// forces); its own positions and velocities are not to be read.
     #[inline(always)]
-    fn load_row(&self, _system: &System, state: State<'_>, _dt: f64, r: usize, w: usize, row: &mut StateRow) {
-        row.load(state, r, w);
-    }
+    fn adjust_row(&self, _system: &System, _dt: f64, _r: usize, _w: usize, _row: &mut StateRow) {}
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
     /// `channels() × 3` rows, channel-major then axis, each as long as `a`; with `longest`,
@@ -301,7 +309,7 @@ pub trait RowMethod: Sync {
         longest: Option<&mut f64>,
     );
 
-    /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::load_row`]
+    /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::adjust_row`]
     /// left it) and its sums (`sums() × 3` rows, sum-major then axis).
     #[allow(clippy::too_many_arguments)]
     fn update_row(
@@ -433,6 +441,9 @@ pub struct BlockScratch {
     /// Whether each stage is timed ([`StencilRunner::time_stages`]), and its times so far.
     timing: bool,
     stage_ns: [u64; STAGES],
+    /// The state rows as they are, for checking a method whose load changes them (empty for
+    /// the others, see [`RowMethod::RING_HOLDS_STATE`]).
+    unchanged: Vec<StateRow>,
 }
 
 impl Clone for BlockScratch {
@@ -448,6 +459,7 @@ impl Clone for BlockScratch {
             stream: self.stream,
             timing: self.timing,
             stage_ns: [0; STAGES],
+            unchanged: self.unchanged.iter().map(|_| StateRow::new(w)).collect(),
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
         }
@@ -455,7 +467,7 @@ impl Clone for BlockScratch {
 }
 
 impl BlockScratch {
-    fn new(stencil: &GridStencil, channels: usize, sums: usize) -> Self {
+    fn new(stencil: &GridStencil, channels: usize, sums: usize, unchanged_rows: bool) -> Self {
         let w = stencil.width;
         let state_bytes = 2 * stencil.width * stencil.height * std::mem::size_of::<[DVec3; 2]>();
         BlockScratch {
@@ -471,6 +483,7 @@ impl BlockScratch {
             width: w,
             timing: false,
             stage_ns: [0; STAGES],
+            unchanged: if unchanged_rows { (0..RING).map(|_| StateRow::new(w)).collect() } else { Vec::new() },
         }
     }
 
@@ -523,7 +536,8 @@ pub struct StageTimes {
     pub gather: f64,
     /// Stage 4, the rows' updates (with the streamed copy of large grids), s.
     pub update: f64,
-    /// The divergence bounds' particle checks and the passes of their own, s.
+    /// The divergence bounds' checks outside the spring stage: the particles, the last state's
+    /// pass, and for the averaged assembly its copy of the rows and their springs, s.
     pub check: f64,
 }
 
@@ -589,7 +603,7 @@ impl StencilRunner {
         assert!(channels <= MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
         StencilRunner {
-            blocks: vec![BlockScratch::new(&stencil, channels, sums); count],
+            blocks: vec![BlockScratch::new(&stencil, channels, sums, !K::RING_HOLDS_STATE); count],
             block_rows: rows,
             springs: system.springs.len(),
             next_position: vec![DVec3::ZERO; system.len()],
@@ -730,7 +744,7 @@ impl StencilRunner {
             // or a pass of its own.
             let judge = |k: usize, b: usize, fused: bool, scratch: &mut BlockScratch| {
                 let Some(bounds) = bounds else { return };
-                let within = if K::RING_HOLDS_STATE && k < n {
+                let within = if k < n {
                     fused
                 } else {
                     let mut clock = StageClock::start(scratch.timing);
@@ -754,12 +768,11 @@ impl StencilRunner {
                 let _guard = barrier.poison_on_unwind();
                 // SAFETY: thread `b` alone takes block `b`.
                 let scratch = unsafe { shared.scratch(b) };
-                let check = bounds.filter(|_| K::RING_HOLDS_STATE);
                 for k in 0..n {
                     // SAFETY: in step `k` every thread reads buffer `k % 2` and writes only its
                     // own rows of the other; the barrier ends the step for all of them.
                     let (state, x, v) = unsafe { shared.step(k, b, rows * stencil.width) };
-                    let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, check);
+                    let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, bounds);
                     judge(k, b, fused, scratch);
                     barrier.wait();
                     // Every thread judged state `k` before this barrier, so all threads agree;
@@ -970,9 +983,10 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
 }
 
 /// Steps rows `first_row..first_row + next_x.len() / width` of `state` by `dt` with
-/// `method`, into `next_x` and `next_v`. With `bounds`, also checks the state it reads
-/// (for a method whose ring holds it, [`RowMethod::RING_HOLDS_STATE`]) and returns whether
-/// the block's rows and the springs starting on them keep within the bounds; otherwise true.
+/// `method`, into `next_x` and `next_v`. With `bounds`, also checks the state it reads, as
+/// it loads it (from a second copy of the rows where the method's load changes them,
+/// [`RowMethod::RING_HOLDS_STATE`]), and returns whether the block's rows and the springs
+/// starting on them keep within the bounds; otherwise true.
 ///
 /// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
 /// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
@@ -998,14 +1012,23 @@ fn step_block<K: RowMethod>(
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     let mut within = true;
     let mut clock = StageClock::start(scratch.timing);
+    // A method whose load changes the rows is checked on a second copy of them, as they are.
+    let check_unchanged = bounds.is_some() && !K::RING_HOLDS_STATE;
     for r in halo..(halo + RING).min(h) {
-        wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING]);
+        let copy = check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
+        wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING], copy);
     }
     clock.lap(LOAD);
-    let stretch2 = bounds.filter(|b| b.checks_stretch()).map(StateBounds::max_stretch_squared);
+    let fused_stretch = bounds.filter(|b| b.checks_stretch() && K::RING_HOLDS_STATE);
+    let stretch2 = fused_stretch.map(StateBounds::max_stretch_squared);
     for r in halo..end_row {
         if let Some(bounds) = bounds {
-            within &= wide.ring_particles_within(bounds, r, w, scratch);
+            if check_unchanged {
+                within &= wide.ring_particles_within(bounds, r, w, &scratch.unchanged);
+                within &= wide.ring_springs_within(stencil, bounds, r, &scratch.unchanged);
+            } else {
+                within &= wide.ring_particles_within(bounds, r, w, &scratch.state);
+            }
             clock.lap(CHECK);
         }
         within &= wide.spring_rows(stencil, method, r, scratch, stretch2);
@@ -1026,7 +1049,8 @@ fn step_block<K: RowMethod>(
             clock.lap(UPDATE);
         }
         if r + RING < h {
-            wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING]);
+            let copy = check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
+            wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING], copy);
             clock.lap(LOAD);
         }
     }
@@ -1139,25 +1163,53 @@ macro_rules! stage {
     };
 }
 
-stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow));
+stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
-stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool);
+stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool);
+stage!(plain ring_springs_within, ring_springs_within_baseline, ring_springs_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, r: usize, ring: &[StateRow]) -> bool);
 
 /// Whether the particles of row `r` (of width `w`) keep within `bounds`, read from the state
 /// ring, where they are already in structure-of-arrays form: the particle check of
 /// [`StencilRunner::steps_within`] (its stretch check runs in [`spring_rows`]). The predicate
 /// of [`StateBounds::holds`].
 #[inline(always)]
-fn ring_particles_within(bounds: &StateBounds, r: usize, w: usize, scratch: &BlockScratch) -> bool {
-    let ([x, y, z], [vx, vy, vz]) = scratch.state[r % RING].columns(0..w);
+fn ring_particles_within(bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool {
+    let ([x, y, z], [vx, vy, vz]) = ring[r % RING].columns(0..w);
     let speed2 = bounds.max_speed_squared();
     !any_column([x, y, z, vx, vy, vz], |[x, y, z, vx, vy, vz]| {
         !StateBounds::particle_within(DVec3::new(x, y, z), DVec3::new(vx, vy, vz), speed2)
     })
+}
+
+/// Whether the springs starting on row `r` keep within `bounds`, read from a ring of rows
+/// `r..=r + 2` (the stretch check of [`StencilRunner::steps_within`] on the rows as they are,
+/// for a method whose load changes them; the other methods' check runs in [`spring_rows`]).
+#[inline(always)]
+fn ring_springs_within(stencil: &GridStencil, bounds: &StateBounds, r: usize, ring: &[StateRow]) -> bool {
+    if !bounds.checks_stretch() {
+        return true;
+    }
+    let (w, h) = (stencil.width, stencil.height);
+    let stretch2 = bounds.max_stretch_squared();
+    for d in stencil.directions.iter().filter(|d| r + d.dr < h) {
+        let cols = d.columns(w);
+        let b_first = (cols.start as isize + d.dc) as usize;
+        let n = cols.len();
+        let ([xa, ya, za], _) = ring[r % RING].columns(cols);
+        let ([xb, yb, zb], _) = ring[(r + d.dr) % RING].columns(b_first..b_first + n);
+        let rest = d.class.rest_length;
+        let too_long = any_column([xa, ya, za, xb, yb, zb], |[xa, ya, za, xb, yb, zb]| {
+            StateBounds::spring_too_long(DVec3::new(xa, ya, za), DVec3::new(xb, yb, zb), rest, stretch2)
+        });
+        if too_long {
+            return false;
+        }
+    }
+    true
 }
 
 /// Whether `test` holds for any column of the six rows `rows` (of one length), in chunks of
@@ -1224,6 +1276,7 @@ fn rows_within(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, ro
 
 /// Stage 1: row `r` of the state, as `method` loads it.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn load_row<K: RowMethod>(
     method: &K,
     system: &System,
@@ -1232,8 +1285,15 @@ fn load_row<K: RowMethod>(
     r: usize,
     w: usize,
     row: &mut StateRow,
+    unchanged: Option<&mut StateRow>,
 ) {
-    method.load_row(system, state, dt, r, w, row);
+    row.load(state, r, w);
+    if !K::RING_HOLDS_STATE {
+        if let Some(copy) = unchanged {
+            copy.copy_from(row, w);
+        }
+        method.adjust_row(system, dt, r, w, row);
+    }
 }
 
 /// Stage 4: the next state of row `r`, as `method` updates it.

@@ -42,7 +42,7 @@
 //! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, RowMethod, State, StateRow, StencilRunner};
+use super::grid_stencil::{self, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
@@ -427,8 +427,7 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     /// The row's state after the external step: `v ← v + Δt (g + f_ext/m)`, `x ← x + Δt v`
     /// (the operations of [`external_step`]; pinned particles keep theirs).
     #[inline(always)]
-    fn load_row(&self, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow) {
-        row.load(state, r, w);
+    fn adjust_row(&self, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow) {
         let ps = &system.particles;
         let range = r * w..(r + 1) * w;
         let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
