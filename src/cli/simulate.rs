@@ -150,6 +150,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (stretch, spring) = sim.system.max_stretch();
     println!("scene            {}", spec.name);
     println!("stepper          {}", sim.stepper_name());
+    println!("threads          {}", rayon::current_num_threads());
     println!("particles        {}", sim.system.len());
     println!("springs          {}", sim.system.springs.len());
     println!("steps            {} ({} frames x {} substeps, dt = {} s)", sim.steps(), frames, spec.substeps, spec.dt);
