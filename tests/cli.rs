@@ -262,6 +262,7 @@ fn threads_flag_gives_the_same_bits_on_any_count() {
         let o =
             regcloth(&["simulate", "cloth-48x40", "--frames", "5", "--threads", threads, "--out", &out], dir.path());
         assert!(o.status.success(), "{}", stderr(&o));
+        assert!(stdout(&o).contains(&format!("threads          {threads}\n")), "{}", stdout(&o));
     }
     let read = |t: &str| std::fs::read(dir.path().join(format!("run-{t}.csv"))).unwrap();
     assert_eq!(read("1"), read("2"));
