@@ -59,6 +59,8 @@ fn guarded_cases_say_so() {
         assert_eq!(v["finite"], true, "{v}");
     }
     assert_eq!(text.lines().count(), 2);
+    let table = String::from_utf8(quick_warp_cloth_32("1", &["--guarded"]).stdout).unwrap();
+    assert!(table.starts_with("guarded: every step's state is checked"), "{table}");
 }
 
 /// `--stages` adds the stage table (and `stage_ms_per_step` in JSON).

@@ -112,6 +112,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     if !args.json {
+        if args.guarded {
+            println!(
+                "guarded: every step's state is checked as `simulate` checks it (non-finite values, speed, stretch)"
+            );
+        }
         println!(
             "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7} {:>7}",
             "scene",
