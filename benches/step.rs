@@ -9,7 +9,7 @@
 //! with a table and JSON output.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use regcloth::experiments::bench::{all_threads, thread_pool, Method};
+use regcloth::experiments::bench::{all_threads, thread_pool, Method, UNREACHED_BOUNDS};
 use regcloth::scene;
 use regcloth::stepper::StateBounds;
 use std::time::Duration;
@@ -41,11 +41,22 @@ fn step(c: &mut Criterion) {
 }
 
 fn frame(c: &mut Criterion) {
-    let mut group = c.benchmark_group("frame");
+    frames(c, "frame", &["warp-cloth-64", "warp-cloth-128"], None);
+}
+
+/// Frames as `Simulation::run` steps them: each state checked against the divergence
+/// guard's bounds (set where no state reaches them, so every frame runs whole).
+fn frame_guarded(c: &mut Criterion) {
+    frames(c, "frame_guarded", &["warp-cloth-128"], Some(&UNREACHED_BOUNDS));
+}
+
+/// One `Stepper::steps_within` call of a frame's substeps, with `bounds` checked or not.
+fn frames(c: &mut Criterion, group_name: &str, scenes: &[&str], bounds: Option<&StateBounds>) {
+    let mut group = c.benchmark_group(group_name);
     group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
     let mut threads = vec![1, all_threads()];
     threads.dedup();
-    for name in ["warp-cloth-64", "warp-cloth-128"] {
+    for &name in scenes {
         let spec = scene::load(name).expect("built-in scene");
         let system = spec.build().expect("valid scene");
         group.throughput(Throughput::Elements((system.springs.len() * spec.substeps) as u64));
@@ -57,35 +68,9 @@ fn frame(c: &mut Criterion) {
                 stepper.prepare(&sys, spec.dt).expect("prepare");
                 let id = BenchmarkId::new(format!("{name}/{}", method.name()), format!("{t}t"));
                 group.bench_function(id, |b| {
-                    pool.install(|| b.iter(|| stepper.steps(&mut sys, spec.dt, spec.substeps)))
+                    pool.install(|| b.iter(|| stepper.steps_within(&mut sys, spec.dt, spec.substeps, bounds)))
                 });
             }
-        }
-    }
-    group.finish();
-}
-
-/// Frames as `Simulation::run` steps them: each state checked against the divergence
-/// guard's bounds (set where no state reaches them, so every frame runs whole).
-fn frame_guarded(c: &mut Criterion) {
-    let mut group = c.benchmark_group("frame_guarded");
-    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    let bounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
-    let mut threads = vec![1, all_threads()];
-    threads.dedup();
-    let spec = scene::load("warp-cloth-128").expect("built-in scene");
-    let system = spec.build().expect("valid scene");
-    group.throughput(Throughput::Elements((system.springs.len() * spec.substeps) as u64));
-    for method in [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed] {
-        for &t in &threads {
-            let pool = thread_pool(t).expect("thread pool");
-            let mut sys = system.clone();
-            let mut stepper = method.stepper(&spec, &sys).expect("stepper");
-            stepper.prepare(&sys, spec.dt).expect("prepare");
-            let id = BenchmarkId::new(format!("warp-cloth-128/{}", method.name()), format!("{t}t"));
-            group.bench_function(id, |b| {
-                pool.install(|| b.iter(|| stepper.steps_within(&mut sys, spec.dt, spec.substeps, Some(&bounds))))
-            });
         }
     }
     group.finish();

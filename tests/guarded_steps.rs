@@ -133,7 +133,7 @@ fn a_break_at_either_end_of_a_frame_is_found() {
     let record_after =
         |from: usize| (from..ratios.len()).find(|&k| ratios[k] > ratios[..k].iter().copied().fold(0.0, f64::max));
     for (from, substeps) in [(16, 16), (17, 16), (31, 16), (5, 7)] {
-        let Some(k) = record_after(from) else { continue };
+        let k = record_after(from).unwrap_or_else(|| panic!("no state after step {from} is the longest so far"));
         let earlier = ratios[..k].iter().copied().fold(0.0, f64::max);
         let guard = DivergenceGuard { max_stretch_ratio: 0.5 * (earlier + ratios[k]), ..DivergenceGuard::default() };
         let reasons = compare(&sys, dt, guard, 48usize.div_ceil(substeps as usize), substeps);

@@ -37,6 +37,11 @@ pub const DEFAULT_SCENES: [&str; 6] =
 /// The scenes of `--quick` (what CI runs).
 pub const QUICK_SCENES: [&str; 2] = ["warp-cloth-32", "warp-cloth-64"];
 
+/// Divergence bounds no state reaches, checked at the cost of real ones (both the particle and
+/// the stretch passes run, neither bound being infinite): what [`Timing::guarded`] times, so
+/// that a scene the default guard would stop still gets a whole timing.
+pub const UNREACHED_BOUNDS: StateBounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
+
 /// A stepping method that can be benchmarked.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -309,9 +314,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
         // threaded stepper keeps its threads for a frame ([`Stepper::steps`]).
         let substeps = spec.substeps.max(1);
-        // Bounds no state reaches, checked at the cost of real ones: both passes run.
-        let bounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
-        let bounds = timing.guarded.then_some(&bounds);
+        let bounds = timing.guarded.then_some(&UNREACHED_BOUNDS);
         let frame = |stepper: &mut Box<dyn Stepper>, system: &mut System| {
             let _never_broken = stepper.steps_within(system, dt, substeps, bounds);
         };
