@@ -1048,7 +1048,9 @@ fn step_block<K: RowMethod>(
             }
             clock.lap(UPDATE);
         }
-        if r + RING < h {
+        // The last spring row, `end_row − 1`, reads state rows up to `end_row + 1`: a row
+        // beyond is the next block's, and loading it would fetch it from the other core.
+        if r + RING < h.min(end_row + MAX_ROW_OFFSET) {
             let copy = check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
             wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING], copy);
             clock.lap(LOAD);
