@@ -49,7 +49,7 @@ impl Builder {
             v["target"] = json!(t);
         }
         self.bin.extend_from_slice(bytes);
-        while self.bin.len() % 4 != 0 {
+        while !self.bin.len().is_multiple_of(4) {
             self.bin.push(0);
         }
         self.views.push(v);

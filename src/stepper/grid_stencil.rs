@@ -309,6 +309,28 @@ pub trait RowMethod: Sync {
         longest: Option<&mut f64>,
     );
 
+    /// Stage 2 on a CPU with AVX-512F: [`RowMethod::spring_row`]'s terms written with
+    /// intrinsics (see [`super::spring_rows_avx512`]). Returns false, having done nothing,
+    /// where the method has no such form (the default) or the row is too short; the engine
+    /// then calls [`RowMethod::spring_row`].
+    ///
+    /// # Safety
+    /// The CPU must have AVX-512F.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn spring_row_avx512(
+        &self,
+        _direction: usize,
+        _a: &StateRow,
+        _b: &StateRow,
+        _a_cols: std::ops::Range<usize>,
+        _b_first: usize,
+        _out: &mut [&mut [f64]],
+        _longest: Option<&mut f64>,
+    ) -> bool {
+        false
+    }
+
     /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::adjust_row`]
     /// left it) and its sums (`sums() × 3` rows, sum-major then axis).
     #[allow(clippy::too_many_arguments)]
@@ -1031,7 +1053,7 @@ fn step_block<K: RowMethod>(
             }
             clock.lap(CHECK);
         }
-        within &= wide.spring_rows(stencil, method, r, scratch, stretch2);
+        within &= wide.spring_rows(stencil, method, r, scratch, stretch2, wide.0);
         clock.lap(SPRINGS);
         if r >= first_row {
             wide.gather_row::<K>(stencil, r, scratch);
@@ -1080,7 +1102,7 @@ fn stream_copy(src: &[DVec3], dst: &mut [DVec3]) {
         unsafe {
             let (s, d) = (src.as_ptr().cast::<f64>(), dst.as_mut_ptr().cast::<f64>());
             let mut k = 0;
-            while k < n && d.add(k) as usize % 16 != 0 {
+            while k < n && !(d.add(k) as usize).is_multiple_of(16) {
                 *d.add(k) = *s.add(k);
                 k += 1;
             }
@@ -1166,7 +1188,7 @@ macro_rules! stage {
 }
 
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
-stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>) -> bool);
+stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
@@ -1325,6 +1347,7 @@ fn spring_rows<K: RowMethod>(
     r: usize,
     scratch: &mut BlockScratch,
     max_stretch_squared: Option<f64>,
+    wide: bool,
 ) -> bool {
     let mut within = true;
     let (w, h) = (stencil.width, stencil.height);
@@ -1351,13 +1374,38 @@ fn spring_rows<K: RowMethod>(
         match max_stretch_squared {
             Some(stretch2) => {
                 let mut longest = f64::NEG_INFINITY;
-                method.spring_row(d, a, b, cols, b_first, out, Some(&mut longest));
+                spring_row(method, wide, d, a, b, cols, b_first, out, Some(&mut longest));
                 within &= !StateBounds::length_squared_too_long(longest, dir.class.rest_length, stretch2);
             }
-            None => method.spring_row(d, a, b, cols, b_first, out, None),
+            None => spring_row(method, wide, d, a, b, cols, b_first, out, None),
         }
     }
     within
+}
+
+/// One direction's row of stage 2: the method's AVX-512F form where `wide` and it has one,
+/// else its generic form.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn spring_row<K: RowMethod>(
+    method: &K,
+    wide: bool,
+    direction: usize,
+    a: &StateRow,
+    b: &StateRow,
+    cols: Range<usize>,
+    b_first: usize,
+    out: &mut [&mut [f64]],
+    mut longest: Option<&mut f64>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: `wide` only in the AVX-512F build of the stage, on a CPU with it (`Wide`).
+    if wide && unsafe { method.spring_row_avx512(direction, a, b, cols.clone(), b_first, out, longest.as_deref_mut()) }
+    {
+        return;
+    }
+    let _ = wide;
+    method.spring_row(direction, a, b, cols, b_first, out, longest);
 }
 
 /// Stage 3: the sums of every particle of row `r`, in the stencil's order.

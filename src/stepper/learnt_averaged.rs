@@ -478,6 +478,23 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         });
     }
 
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn spring_row_avx512(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
+    ) -> bool {
+        let Some(linear) = self.model.as_linear() else { return false };
+        let term = wide::Averaged { model: linear.coefficients, frame: self.frames[direction] };
+        // SAFETY: the CPU has AVX-512F (this method's contract).
+        unsafe { super::spring_rows_avx512::spring_row(&term, a, b, a_cols, b_first, out, longest) }
+    }
+
     /// [`average`] and apply, per axis; a pinned particle keeps its state.
     #[inline(always)]
     fn update_row(
@@ -505,6 +522,39 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
             let pinned = inv_mass[c] == 0.0;
             next_x[c] = if pinned { old_x } else { moved };
             next_v[c] = if pinned { old_v } else { sped };
+        }
+    }
+}
+
+/// The averaged stencil terms of a linear model, eight springs at a time (see
+/// [`super::spring_rows_avx512`]).
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::ClassFrame;
+    use crate::stepper::spring_rows_avx512::{dot, mul, neg, predict, scale, splat, sub, Lengths, WideTerm, V};
+
+    /// The averaged terms of a linear model's springs of one class.
+    pub struct Averaged {
+        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::learning::LinearSpring`]).
+        pub model: [[f64; 3]; 2],
+        pub frame: ClassFrame,
+    }
+
+    impl WideTerm<12> for Averaged {
+        /// `u = d·(1/|d|)`, `e = σ(|d| − L)`; the start's `σ⁻¹ predict(e, σ v_a·u) u` pair,
+        /// then the end's `σ⁻¹ predict(e, −(σ v_b·u)) u` pair (the stencil's `spring_row`).
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        unsafe fn terms(&self, g: Lengths, va: [V; 3], vb: [V; 3]) -> [V; 12] {
+            let ClassFrame { rest_length, scale: sigma, unscale } = self.frame;
+            let u = scale(g.inv_len, g.d);
+            let e = mul(splat(sigma), sub(g.len, splat(rest_length)));
+            let (wa, wb) = (mul(splat(sigma), dot(va, u)), neg(mul(splat(sigma), dot(vb, u))));
+            let s = scale(mul(splat(unscale), predict(self.model[0], e, wa)), u);
+            let t = scale(mul(splat(unscale), predict(self.model[1], e, wa)), u);
+            let p = scale(mul(splat(unscale), predict(self.model[0], e, wb)), u);
+            let q = scale(mul(splat(unscale), predict(self.model[1], e, wb)), u);
+            [s[0], s[1], s[2], t[0], t[1], t[2], p[0], p[1], p[2], q[0], q[1], q[2]]
         }
     }
 }

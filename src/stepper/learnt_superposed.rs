@@ -402,6 +402,24 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
         });
     }
 
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn spring_row_avx512(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
+    ) -> bool {
+        let Some(linear) = self.model.as_linear() else { return false };
+        let term =
+            wide::Superposed { model: linear.coefficients, train_dt: self.train_dt, frame: self.frames[direction] };
+        // SAFETY: the CPU has AVX-512F (this method's contract).
+        unsafe { super::spring_rows_avx512::spring_row(&term, a, b, a_cols, b_first, out, longest) }
+    }
+
     /// [`superposed_update`] per axis (so the loop vectorises); a pinned particle keeps its
     /// state.
     #[inline(always)]
@@ -441,6 +459,39 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
             let pinned = inv == 0.0;
             next_x[c] = if pinned { old_x } else { DVec3::new(x0[c] + dxx, y0[c] + dxy, z0[c] + dxz) };
             next_v[c] = if pinned { old_v } else { DVec3::new(v0x + dvx, v0y + dvy, v0z + dvz) };
+        }
+    }
+}
+
+/// [`lk::superposed_term`] of a linear model, eight springs at a time (see
+/// [`super::spring_rows_avx512`]).
+#[cfg(target_arch = "x86_64")]
+mod wide {
+    use super::ClassFrame;
+    use crate::stepper::spring_rows_avx512::{dot, mul, predict, scale, splat, sub, sub3, Lengths, WideTerm, V};
+
+    /// The superposed terms of a linear model's springs of one class.
+    pub struct Superposed {
+        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::learning::LinearSpring`]).
+        pub model: [[f64; 3]; 2],
+        pub train_dt: f64,
+        pub frame: ClassFrame,
+    }
+
+    impl WideTerm<6> for Superposed {
+        /// `u = d·(1/|d|)`, `e = σ(|d| − L)`, `w = σ (v_a − v_b)·u`, then
+        /// `σ⁻¹(Δe(e, w) − Δt w) u` and `σ⁻¹ Δv(e, w) u`.
+        #[inline]
+        #[target_feature(enable = "avx512f")]
+        unsafe fn terms(&self, g: Lengths, va: [V; 3], vb: [V; 3]) -> [V; 6] {
+            let ClassFrame { rest_length, scale: sigma, unscale } = self.frame;
+            let u = scale(g.inv_len, g.d);
+            let e = mul(splat(sigma), sub(g.len, splat(rest_length)));
+            let w = mul(splat(sigma), dot(sub3(va, vb), u));
+            let de = sub(predict(self.model[0], e, w), mul(splat(self.train_dt), w));
+            let s = scale(mul(splat(unscale), de), u);
+            let t = scale(mul(splat(unscale), predict(self.model[1], e, w)), u);
+            [s[0], s[1], s[2], t[0], t[1], t[2]]
         }
     }
 }

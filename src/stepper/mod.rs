@@ -24,6 +24,8 @@ pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
 mod semi_implicit_euler;
+#[cfg(target_arch = "x86_64")]
+mod spring_rows_avx512;
 mod state_bounds;
 
 pub use explicit_euler::ExplicitEuler;
