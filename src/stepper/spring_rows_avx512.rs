@@ -165,13 +165,15 @@ pub unsafe fn spring_row<const K: usize>(
     let whole = n / CHUNK;
     let chunks = whole + usize::from(!n.is_multiple_of(CHUNK));
     let start = |i: usize| if i < whole { i * CHUNK } else { n - CHUNK };
-    let last = chunks - 1;
-    let (mut now, mut next) = (lengths(xa, xb, start(0)), lengths(xa, xb, start(1.min(last))));
+    let mut now = lengths(xa, xb, start(0));
+    let mut next = if chunks > 1 { lengths(xa, xb, start(1)) } else { now };
     // `max(d², m)` is `d²` when `d² > m`, and `m` otherwise (a NaN `d²` included), as the
     // scalar maximum.
     let mut most = splat(f64::NEG_INFINITY);
     for i in 0..chunks {
-        let after_next = lengths(xa, xb, start((i + 2).min(last)));
+        // Past the last chunk there is nothing to compute ahead (on a row of 8 chunks, two
+        // more would cost a quarter more divisions).
+        let after_next = if i + 2 < chunks { lengths(xa, xb, start(i + 2)) } else { next };
         let c = start(i);
         // SAFETY: the CPU has AVX-512F (this function's contract).
         let terms = unsafe { method.terms(now, load3(va, c), load3(vb, c)) };
