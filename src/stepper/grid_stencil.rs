@@ -1489,6 +1489,65 @@ fn sum_group_signed(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; G
 /// Entries summed per pass of [`gather_row`].
 const GATHER_GROUP: usize = 6;
 
+/// Checks that `method`'s AVX-512F spring rows give the bits of its generic ones, and the same
+/// longest spring, on rows of 1 to 40 springs with random states, some holding a NaN or an
+/// infinity (nothing to check on a CPU without AVX-512F).
+#[cfg(all(test, target_arch = "x86_64"))]
+pub(crate) fn assert_avx512_spring_rows_match<K: RowMethod>(method: &K, directions: usize) {
+    if !std::arch::is_x86_feature_detected!("avx512f") {
+        return;
+    }
+    let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut random = move || {
+        seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        (seed >> 11) as f64 / (1_u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+    for n in 1..=40 {
+        for special in [None, Some(f64::NAN), Some(f64::INFINITY)] {
+            let w = n + 4;
+            let mut row = |dy: f64| StateRow {
+                x: [
+                    (0..w).map(|c| c as f64 + 0.1 * random()).collect(),
+                    (0..w).map(|_| dy + 0.1 * random()).collect(),
+                    (0..w).map(|_| 0.3 * random()).collect(),
+                ],
+                v: std::array::from_fn(|_| (0..w).map(|_| random()).collect()),
+            };
+            let (mut a, b) = (row(0.0), row(-1.0));
+            if let Some(value) = special {
+                a.x[1][n / 2 + 1] = value;
+            }
+            for direction in 0..directions {
+                let rows = K::CHANNELS * 3;
+                let (mut generic, mut wide) = (vec![vec![0.0; n]; rows], vec![vec![0.0; n]; rows]);
+                let (mut longest_generic, mut longest_wide) = (-1.0, -1.0);
+                let mut out: Vec<&mut [f64]> = generic.iter_mut().map(|r| &mut r[..]).collect();
+                method.spring_row(direction, &a, &b, 1..1 + n, 2, &mut out, Some(&mut longest_generic));
+                let mut out: Vec<&mut [f64]> = wide.iter_mut().map(|r| &mut r[..]).collect();
+                // SAFETY: the CPU has AVX-512F (checked above).
+                let done = unsafe {
+                    method.spring_row_avx512(direction, &a, &b, 1..1 + n, 2, &mut out, Some(&mut longest_wide))
+                };
+                assert_eq!(done, n >= CHUNK, "a row of {n} springs");
+                if done {
+                    for (k, (g, v)) in generic.iter().zip(&wide).enumerate() {
+                        for c in 0..n {
+                            assert!(
+                                same(g[c], v[c]),
+                                "n {n}, {special:?}, direction {direction}, row {k}, column {c}: {} against {}",
+                                g[c],
+                                v[c]
+                            );
+                        }
+                    }
+                    assert!(same(longest_generic, longest_wide), "longest: {longest_generic} against {longest_wide}");
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
