@@ -180,6 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if !staged.is_empty() {
         print_stages(&staged);
+        print_stage_excess(&staged);
     }
     Ok(())
 }
@@ -207,6 +208,45 @@ fn print_stages(results: &[bench::CaseResult]) {
             cell(st.gather),
             cell(st.update),
             cell(st.check)
+        );
+    }
+}
+
+/// Where each learnt step's extra time goes: each stage over the reference's same stage (same
+/// scene and threads), as a fraction of the reference's step.
+fn print_stage_excess(results: &[bench::CaseResult]) {
+    let reference = |r: &bench::CaseResult| {
+        results
+            .iter()
+            .find(|m| m.method == Method::MsmSemiImplicit && m.scene == r.scene && m.threads == r.threads)
+            .and_then(|m| m.stage_ms_per_step)
+    };
+    let rows: Vec<_> = results
+        .iter()
+        .filter(|r| r.method != Method::MsmSemiImplicit)
+        .filter_map(|r| Some((r, r.stage_ms_per_step?.excess_over(&reference(r)?))))
+        .collect();
+    if rows.is_empty() {
+        return;
+    }
+    println!();
+    println!("over the reference: each stage minus msm-semi-implicit's, as a fraction of its step");
+    println!(
+        "{:<17} {:<22} {:>3} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "total"
+    );
+    for (r, x) in rows {
+        println!(
+            "{:<17} {:<22} {:>3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3}",
+            r.scene,
+            r.method.name(),
+            r.threads,
+            x.load,
+            x.springs,
+            x.gather,
+            x.update,
+            x.check,
+            x.total()
         );
     }
 }

@@ -264,6 +264,22 @@ impl StageMs {
     pub fn total(&self) -> f64 {
         self.load + self.springs + self.gather + self.update + self.check
     }
+
+    /// Each stage's time over `reference`'s same stage, as a fraction of `reference`'s whole
+    /// step (the stages' sum): where a method's extra time goes, against the reference step of
+    /// the same scene and threads. The fractions add up to `self.total() / reference.total() − 1`.
+    #[must_use]
+    pub fn excess_over(&self, reference: &StageMs) -> StageMs {
+        let whole = reference.total().max(f64::MIN_POSITIVE);
+        let over = |mine: f64, theirs: f64| (mine - theirs) / whole;
+        StageMs {
+            load: over(self.load, reference.load),
+            springs: over(self.springs, reference.springs),
+            gather: over(self.gather, reference.gather),
+            update: over(self.update, reference.update),
+            check: over(self.check, reference.check),
+        }
+    }
 }
 
 /// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
@@ -432,6 +448,15 @@ pub fn sqrt_div_seconds(repeats: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn excess_over_the_reference_is_each_stage_over_its_step() {
+        let reference = StageMs { load: 1.0, springs: 1.0, gather: 1.0, update: 1.0, check: 0.0 };
+        let learnt = StageMs { load: 1.0, springs: 2.0, gather: 3.0, update: 0.5, check: 0.0 };
+        let x = learnt.excess_over(&reference);
+        assert_eq!(x, StageMs { load: 0.0, springs: 0.25, gather: 0.5, update: -0.125, check: 0.0 });
+        assert!((x.total() - (learnt.total() / reference.total() - 1.0)).abs() < 1e-15);
+    }
+
     use super::*;
 
     #[test]
