@@ -42,7 +42,8 @@ pub struct Args {
     #[arg(long)]
     guarded: bool,
     /// Also time each stage of a stencil step (load, springs, gather, update, check) in one
-    /// more sample, and print where the step's time goes (`stage_ms_per_step` in --json)
+    /// more sample, and print where the step's time goes, and where each learnt step's extra
+    /// time over the reference goes (`stage_ms_per_step` in --json)
     #[arg(long)]
     stages: bool,
 }
