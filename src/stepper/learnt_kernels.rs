@@ -51,6 +51,19 @@ pub struct ClassFrame {
     pub unscale: f64,
 }
 
+/// A linear model that looks fitted (intercepts, and no exact relation between its rows), and
+/// two class frames, one of them scaled: the learnt steppers' unit tests.
+#[cfg(test)]
+pub(crate) fn fitted_looking_model() -> (crate::learning::LinearSpring, [ClassFrame; 2]) {
+    let frame = crate::learning::TrainingFrame { dt: 0.01, mass: 1.0, rest_length: 1.0 };
+    let model = crate::learning::LinearSpring { coefficients: [[1e-4, -0.031, 0.0097], [2e-3, -3.1, -0.021]], frame };
+    let frames = [
+        ClassFrame { rest_length: 1.0, scale: 1.0, unscale: 1.0 },
+        ClassFrame { rest_length: 1.5, scale: 1.0 / 1.5, unscale: 1.5 },
+    ];
+    (model, frames)
+}
+
 /// The [`ClassFrame`] of every spring class, in class order.
 pub type ClassFrames = Vec<ClassFrame>;
 

@@ -499,19 +499,16 @@ mod wide {
 #[cfg(all(test, target_arch = "x86_64"))]
 mod tests {
     use super::*;
-    use crate::learning::{LinearSpring, TrainingFrame};
 
     #[test]
     fn avx512_spring_rows_give_the_generic_bits() {
-        let training = TrainingFrame { dt: 0.01, mass: 1.0, rest_length: 1.0 };
-        // A fitted-looking model: intercepts and no exact relation between its rows.
-        let model = LinearSpring { coefficients: [[1e-4, -0.031, 0.0097], [2e-3, -3.1, -0.021]], frame: training };
-        let frames = [
-            ClassFrame { rest_length: 1.0, scale: 1.0, unscale: 1.0 },
-            ClassFrame { rest_length: 1.5, scale: 1.0 / 1.5, unscale: 1.5 },
-        ];
-        let method =
-            SuperposedRows { model: &model, frames: &frames, train_dt: training.dt, training_mass: training.mass };
+        let (model, frames) = lk::fitted_looking_model();
+        let method = SuperposedRows {
+            model: &model,
+            frames: &frames,
+            train_dt: model.frame.dt,
+            training_mass: model.frame.mass,
+        };
         grid_stencil::assert_avx512_spring_rows_match(&method, frames.len());
     }
 }
