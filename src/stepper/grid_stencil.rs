@@ -26,6 +26,11 @@
 //! `r₀ − 1` (its halo) from the old state, so each spring is computed once per block that needs
 //! it and nothing is shared between blocks.
 //!
+//! **Small blocks are stepped whole** ([`WHOLE_BLOCK_MAX_BYTES`]): each stage runs once over
+//! all the block's rows, laid end to end as one long row, instead of once per row, so that a
+//! 32-wide row does not pay each stage's fixed cost (the divider's pipeline filling, a gather
+//! pass's set-up) 32 times per block. The same terms and sums in the same order: the same bits.
+//!
 //! # Why it gives the reference's bits
 //!
 //! Each spring term is the simple path's formula with the same operations in the same order.
@@ -63,6 +68,22 @@ pub const MIN_BLOCK_PARTICLES: usize = 512;
 /// rayon: a step wakes the pool's threads, which costs more than a smaller block's work
 /// (measured on warp-cloth-32); below it the step runs the whole grid as one block.
 pub const MIN_PARALLEL_STEP_PARTICLES: usize = 2048;
+
+/// Largest scratch, in bytes, of a block that is stepped whole ([`step_whole_block`]): every
+/// stage once over all of the block's rows instead of once per row. A small grid's short rows
+/// pay each stage's fixed cost per row (a 32-wide row is four vector chunks a direction);
+/// stepped whole, its block's terms stay in the L2 cache (2 MiB a core here, and the block's
+/// state passes through it too).
+pub const WHOLE_BLOCK_MAX_BYTES: usize = 7 << 18;
+
+/// Rows up to this wide are stepped whole wherever the block fits: their fixed costs per row
+/// outweigh the L1 cache that keeps a ring of them. Wider rows are stepped whole only where
+/// their ring would not fit in [`L1_BYTES`] anyway (measured: a 64-wide reference step is 2 %
+/// slower stepped whole, a 64-wide superposed step 12 % faster).
+pub const WHOLE_BLOCK_SHORT_ROW: usize = 32;
+
+/// The L1 data cache of one core, bytes (48 KiB here).
+const L1_BYTES: usize = 48 << 10;
 
 /// Smallest pair of state buffers (current and next) whose next state is streamed to memory
 /// with non-temporal stores: larger than the caches, where the next step reads it from memory
@@ -238,7 +259,13 @@ impl StateRow {
     /// Copies row `r` of `state` in.
     #[inline(always)]
     pub fn load(&mut self, state: State<'_>, r: usize, w: usize) {
-        let (x, v) = (&state.position[r * w..][..w], &state.velocity[r * w..][..w]);
+        self.load_span(state, r * w, w);
+    }
+
+    /// Copies particles `first..first + w` of `state` into columns `0..w`.
+    #[inline(always)]
+    pub fn load_span(&mut self, state: State<'_>, first: usize, w: usize) {
+        let (x, v) = (&state.position[first..][..w], &state.velocity[first..][..w]);
         let [rx, ry, rz] = &mut self.x;
         let [rvx, rvy, rvz] = &mut self.v;
         let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
@@ -260,13 +287,16 @@ impl StateRow {
     /// Columns `cols` of the row, per axis: `([x; 3], [v; 3])`.
     #[inline(always)]
     #[must_use]
-    pub fn columns(&self, cols: std::ops::Range<usize>) -> ([&[f64]; 3], [&[f64]; 3]) {
+    pub fn columns(&self, cols: std::ops::Range<usize>) -> Columns<'_> {
         let [x, y, z] = &self.x;
         let [vx, vy, vz] = &self.v;
         let c = cols;
         ([&x[c.clone()], &y[c.clone()], &z[c.clone()]], [&vx[c.clone()], &vy[c.clone()], &vz[c]])
     }
 }
+
+/// Some columns of a [`StateRow`], per axis: `([x; 3], [v; 3])`.
+pub type Columns<'a> = ([&'a [f64]; 3], [&'a [f64]; 3]);
 
 /// A stepping method the stencil engine can run: per-spring vector terms, summed per
 /// particle, then a per-particle update. Every method must reproduce its simple path's
@@ -287,12 +317,13 @@ pub trait RowMethod: Sync {
     /// Vector sums per particle.
     const SUMS: usize;
 
-    /// Stage 1, after the engine has copied row `r` of the state into `row`: what the method
-    /// changes in it before its springs are computed (default: nothing; see
+    /// Stage 1, after the engine has copied particles `first..first + n` of the state (a row, or
+    /// the rows of a block stepped whole) into columns `0..n` of `row`: what the method
+    /// changes in them before its springs are computed (default: nothing; see
     /// [`RowMethod::RING_HOLDS_STATE`]). `system` gives everything else (masses, pins,
     /// forces); its own positions and velocities are not to be read.
     #[inline(always)]
-    fn adjust_row(&self, _system: &System, _dt: f64, _r: usize, _w: usize, _row: &mut StateRow) {}
+    fn adjust_row(&self, _system: &System, _dt: f64, _first: usize, _n: usize, _row: &mut StateRow) {}
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
     /// `channels() × 3` rows, channel-major then axis, each as long as `a`; with `longest`,
@@ -331,15 +362,16 @@ pub trait RowMethod: Sync {
         false
     }
 
-    /// Stage 4: the next state of row `r` from its state `row` (as [`RowMethod::adjust_row`]
-    /// left it) and its sums (`sums() × 3` rows, sum-major then axis).
+    /// Stage 4: the next state of particles `first..first + next_x.len()` (a row, or the rows
+    /// of a block stepped whole) from their state (as [`RowMethod::adjust_row`] left it) and
+    /// their sums (`sums() × 3` rows, sum-major then axis), all from column 0.
     #[allow(clippy::too_many_arguments)]
     fn update_row(
         &self,
         system: &System,
         dt: f64,
-        r: usize,
-        row: &StateRow,
+        first: usize,
+        state: Columns<'_>,
         sums: &[Vec<f64>],
         next_x: &mut [DVec3],
         next_v: &mut [DVec3],
@@ -466,6 +498,88 @@ pub struct BlockScratch {
     /// The state rows as they are, for checking a method whose load changes them (empty for
     /// the others, see [`RowMethod::RING_HOLDS_STATE`]).
     unchanged: Vec<StateRow>,
+    /// The scratch of the block stepped whole, where it fits [`WHOLE_BLOCK_MAX_BYTES`].
+    whole: Option<WholeBlock>,
+}
+
+/// The scratch of a block stepped whole ([`step_whole_block`]), for up to `rows` rows.
+///
+/// Rows are unpadded and follow each other, so that a direction's springs over all the rows
+/// are one long row: spring `(r, c) → (r + dr, c + dc)` is `i → i + dr·w + dc` for `i = r·w + c`.
+/// The long row also computes springs between the end of a row and the start of the next that
+/// do not exist; [`spring_block`] sets their terms to zero, as a ring row's padding is.
+#[derive(Debug)]
+struct WholeBlock {
+    rows: usize,
+    channels: usize,
+    /// The state of rows `halo..` (up to `rows + 2 · MAX_ROW_OFFSET` of them): particle
+    /// `(r, c)` at column `(r − halo)·w + c`.
+    state: StateRow,
+    /// `[direction][channel][axis]` planes of `plane` values, from the buffer's first cache
+    /// line: `front` zeros (the two rows above the grid, for the first block), then the spring
+    /// rows from `halo` on, like the state.
+    springs: Vec<f64>,
+    plane: usize,
+    front: usize,
+    /// `[sum][axis]` rows of the block's particles.
+    sums: Vec<Vec<f64>>,
+    /// Zeros as long as a sum row: an entry of the stencil's order that a group lacks.
+    zeros: Vec<f64>,
+}
+
+impl WholeBlock {
+    /// The scratch for blocks of `rows` rows, where a block is stepped whole: it fits
+    /// [`WHOLE_BLOCK_MAX_BYTES`], and its rows are short ([`WHOLE_BLOCK_SHORT_ROW`]) or their
+    /// ring would not fit in the L1 cache.
+    fn for_block(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Option<Self> {
+        let w = stencil.width;
+        let whole = WholeBlock::new(stencil, channels, sums, rows);
+        let size = std::mem::size_of::<f64>();
+        let values = whole.springs.len() + 6 * whole.state.x[0].len() + (whole.sums.len() + 1) * whole.zeros.len();
+        let ring = RING * stencil.directions.len() * channels * 3 * padded(w);
+        let fits = values * size <= WHOLE_BLOCK_MAX_BYTES;
+        (fits && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES)).then_some(whole)
+    }
+
+    /// The scratch for blocks of `rows` rows, whatever its size.
+    fn new(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Self {
+        let w = stencil.width;
+        let front = (MAX_ROW_OFFSET * w + LINE).next_multiple_of(LINE);
+        let plane = (front + (rows + MAX_ROW_OFFSET) * w + LINE).next_multiple_of(LINE);
+        let planes = stencil.directions.len() * channels * 3;
+        WholeBlock {
+            rows,
+            channels,
+            state: StateRow::new((rows + 2 * MAX_ROW_OFFSET) * w),
+            springs: vec![0.0; planes * plane + LINE],
+            plane,
+            front,
+            sums: vec![vec![0.0; rows * w]; sums * 3],
+            zeros: vec![0.0; rows * w],
+        }
+    }
+
+    /// Offset in `springs` of the plane of `direction`, `channel`, `axis`.
+    fn plane_at(&self, direction: usize, channel: usize, axis: usize) -> usize {
+        let aligned = self.springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
+        aligned + ((direction * self.channels + channel) * 3 + axis) * self.plane
+    }
+}
+
+impl Clone for WholeBlock {
+    /// A fresh scratch of the same shape (see [`BlockScratch`]).
+    fn clone(&self) -> Self {
+        WholeBlock {
+            rows: self.rows,
+            channels: self.channels,
+            state: StateRow::new(self.state.x[0].len()),
+            springs: vec![0.0; self.springs.len()],
+            plane: self.plane,
+            front: self.front,
+            sums: vec![vec![0.0; self.zeros.len()]; self.sums.len()],
+            zeros: self.zeros.clone(),
+        }
+    }
 }
 
 impl Clone for BlockScratch {
@@ -482,6 +596,7 @@ impl Clone for BlockScratch {
             timing: self.timing,
             stage_ns: [0; STAGES],
             unchanged: self.unchanged.iter().map(|_| StateRow::new(w)).collect(),
+            whole: self.whole.clone(),
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
         }
@@ -489,11 +604,14 @@ impl Clone for BlockScratch {
 }
 
 impl BlockScratch {
-    fn new(stencil: &GridStencil, channels: usize, sums: usize, unchanged_rows: bool) -> Self {
+    /// The scratch of a block of `rows` rows.
+    fn new(stencil: &GridStencil, channels: usize, sums: usize, unchanged_rows: bool, rows: usize) -> Self {
         let w = stencil.width;
         let state_bytes = 2 * stencil.width * stencil.height * std::mem::size_of::<[DVec3; 2]>();
+        let stream = state_bytes >= STREAM_MIN_BYTES;
         BlockScratch {
-            stream: state_bytes >= STREAM_MIN_BYTES,
+            whole: if stream { None } else { WholeBlock::for_block(stencil, channels, sums, rows) },
+            stream,
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
@@ -625,7 +743,7 @@ impl StencilRunner {
         assert!(channels <= MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
         StencilRunner {
-            blocks: vec![BlockScratch::new(&stencil, channels, sums, !K::RING_HOLDS_STATE); count],
+            blocks: vec![BlockScratch::new(&stencil, channels, sums, !K::RING_HOLDS_STATE, rows); count],
             block_rows: rows,
             springs: system.springs.len(),
             next_position: vec![DVec3::ZERO; system.len()],
@@ -641,6 +759,23 @@ impl StencilRunner {
         for block in &mut self.blocks {
             block.stream = on;
         }
+    }
+
+    /// Steps every block whole, whatever its size, or every block row by row (tests: both
+    /// give the same bits).
+    #[cfg(test)]
+    pub(crate) fn set_whole_blocks(&mut self, on: bool) {
+        let (stencil, rows) = (&self.stencil, self.block_rows);
+        for block in &mut self.blocks {
+            let (channels, sums) = (block.channels, block.sums.len() / 3);
+            block.whole = on.then(|| WholeBlock::new(stencil, channels, sums, rows));
+        }
+    }
+
+    /// Whether the blocks are stepped whole ([`WHOLE_BLOCK_MAX_BYTES`]).
+    #[must_use]
+    pub fn whole_blocks(&self) -> bool {
+        self.blocks.first().is_some_and(|b| b.whole.is_some())
     }
 
     /// Turns the timing of each stage on (from zero) or off.
@@ -1028,8 +1163,11 @@ fn step_block<K: RowMethod>(
     scratch: &mut BlockScratch,
     bounds: Option<&StateBounds>,
 ) -> bool {
-    let wide = Wide::detect(isa);
     let (w, h) = (stencil.width, stencil.height);
+    if scratch.whole.as_ref().is_some_and(|whole| whole.rows * w >= next_x.len()) {
+        return step_whole_block(isa, stencil, method, system, state, dt, first_row, next_x, next_v, scratch, bounds);
+    }
+    let wide = Wide::detect(isa);
     let end_row = first_row + next_x.len() / w;
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     let mut within = true;
@@ -1062,11 +1200,11 @@ fn step_block<K: RowMethod>(
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
             if scratch.stream {
                 let (ox, ov) = (&mut scratch.out_x, &mut scratch.out_v);
-                wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, ox, ov);
+                wide.update_row(method, system, dt, r * w, scratch.state[r % RING].columns(0..w), &scratch.sums, ox, ov);
                 stream_copy(ox, x);
                 stream_copy(ov, v);
             } else {
-                wide.update_row(method, system, dt, r, &scratch.state[r % RING], &scratch.sums, x, v);
+                wide.update_row(method, system, dt, r * w, scratch.state[r % RING].columns(0..w), &scratch.sums, x, v);
             }
             clock.lap(UPDATE);
         }
@@ -1084,6 +1222,149 @@ fn step_block<K: RowMethod>(
     }
     clock.add_to(&mut scratch.stage_ns);
     within
+}
+
+/// [`step_block`] for a block whose scratch fits [`WHOLE_BLOCK_MAX_BYTES`]: the same stages,
+/// each once over all the block's rows (see [`WholeBlock`]), with the same bits.
+///
+/// With `bounds`, the state is checked in a pass of its own before the step
+/// ([`rows_within`] on the block's rows): its verdict over the blocks is the fused check's.
+#[allow(clippy::too_many_arguments)]
+fn step_whole_block<K: RowMethod>(
+    isa: Isa,
+    stencil: &GridStencil,
+    method: &K,
+    system: &System,
+    state: State<'_>,
+    dt: f64,
+    first_row: usize,
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+    scratch: &mut BlockScratch,
+    bounds: Option<&StateBounds>,
+) -> bool {
+    let wide = Wide::detect(isa);
+    let (w, h) = (stencil.width, stencil.height);
+    let end_row = first_row + next_x.len() / w;
+    let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
+    let mut clock = StageClock::start(scratch.timing);
+    let within = bounds.is_none_or(|bounds| wide.rows_within(stencil, bounds, state, first_row..end_row));
+    clock.lap(CHECK);
+    let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
+    let loaded = halo..(end_row + MAX_ROW_OFFSET).min(h);
+    wide.load_block(method, system, state, dt, loaded.start * w, loaded.len() * w, &mut whole.state);
+    clock.lap(LOAD);
+    wide.spring_block(stencil, method, halo..end_row, whole, wide.0);
+    clock.lap(SPRINGS);
+    wide.gather_block::<K>(stencil, halo, first_row..end_row, whole);
+    clock.lap(GATHER);
+    let own = whole.state.columns((first_row - halo) * w..(end_row - halo) * w);
+    wide.update_row(method, system, dt, first_row * w, own, &whole.sums, next_x, next_v);
+    clock.lap(UPDATE);
+    clock.add_to(&mut scratch.stage_ns);
+    within
+}
+
+/// Stage 1 of a block stepped whole: particles `first..first + n` of the state, as `method`
+/// loads them.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn load_block<K: RowMethod>(
+    method: &K,
+    system: &System,
+    state: State<'_>,
+    dt: f64,
+    first: usize,
+    n: usize,
+    block: &mut StateRow,
+) {
+    block.load_span(state, first, n);
+    if !K::RING_HOLDS_STATE {
+        method.adjust_row(system, dt, first, n, block);
+    }
+}
+
+/// Stage 2 of a block stepped whole: the terms of the springs starting on rows `rows`, one
+/// direction at a time, each as one long row from the first row's first spring to the last
+/// row's last (zeros for rows whose springs would leave the grid). The springs that long row
+/// computes between two rows, which do not exist, get zero terms.
+#[inline(always)]
+fn spring_block<K: RowMethod>(stencil: &GridStencil, method: &K, rows: Range<usize>, whole: &mut WholeBlock, wide: bool) {
+    let (w, h) = (stencil.width, stencil.height);
+    let (front, plane, planes) = (whole.front, whole.plane, whole.channels * 3);
+    for (d, dir) in stencil.directions.iter().enumerate() {
+        let cols = dir.columns(w);
+        let start = whole.plane_at(d, 0, 0);
+        let region = &mut whole.springs[start..start + planes * plane];
+        // Rows `rows.start..fit` have springs on `dir`; the rest leave the grid.
+        let fit = rows.end.min(h.saturating_sub(dir.dr)).max(rows.start);
+        let local = |r: usize| front + (r - rows.start) * w;
+        for p in region.chunks_exact_mut(plane) {
+            p[local(fit)..local(rows.end)].fill(0.0);
+        }
+        if fit == rows.start || cols.is_empty() {
+            continue;
+        }
+        let a_cols = local(rows.start) - front + cols.start..local(fit - 1) - front + cols.end;
+        let b_first = (a_cols.start + dir.dr * w).wrapping_add_signed(dir.dc);
+        let n = a_cols.len();
+        let mut out: [&mut [f64]; MAX_CHANNELS * 3] = Default::default();
+        for (k, p) in region.chunks_exact_mut(plane).enumerate() {
+            out[k] = &mut p[front + a_cols.start..][..n];
+        }
+        spring_row(method, wide, d, &whole.state, &whole.state, a_cols, b_first, &mut out[..planes], None);
+        // Every column of these rows outside `cols`: the springs between rows, and the first
+        // row's head and the last row's tail, which the long row did not reach.
+        let (head, tail) = (cols.start, w - cols.end);
+        for p in region.chunks_exact_mut(plane) {
+            for r in rows.start..fit {
+                let row = &mut p[local(r)..][..w];
+                // At most `MAX_COL_OFFSET` each (`GridStencil::detect`): stores, not a `memset`.
+                for c in 0..MAX_COL_OFFSET {
+                    if c < head {
+                        row[c] = 0.0;
+                    }
+                    if c < tail {
+                        row[w - 1 - c] = 0.0;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Stage 3 of a block stepped whole: the sums of every particle of rows `own` as
+/// [`gather_row`] makes them, each entry one long row over all of them. An entry's spring
+/// rows above the grid are the zeros in front of each plane.
+#[inline(always)]
+fn gather_block<K: RowMethod>(stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock) {
+    let w = stencil.width;
+    let n = own.len() * w;
+    let end_channel = K::END_CHANNEL;
+    for k_sum in 0..whole.sums.len() {
+        let (term, axis) = (k_sum / 3, k_sum % 3);
+        let mut sum = std::mem::take(&mut whole.sums[k_sum]);
+        if stencil.order.is_empty() {
+            sum[..n].fill(0.0);
+        }
+        for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
+            let mut t: [&[f64]; GATHER_GROUP] = [&whole.zeros[..n]; GATHER_GROUP];
+            let mut signs = [1.0; GATHER_GROUP];
+            for (k, e) in group.iter().enumerate() {
+                let dir = stencil.directions[e.direction];
+                let (dr, dc, channel) = if e.end { (dir.dr, dir.dc, end_channel + term) } else { (0, 0, term) };
+                // Row `own.start − dr`, shifted by `−dc`: at least two rows and two columns
+                // into the front zeros (the first block's rows above the grid).
+                let at = (whole.plane_at(e.direction, channel, axis) + whole.front + (own.start - halo) * w)
+                    .wrapping_sub(dr * w)
+                    .wrapping_add_signed(-dc);
+                t[k] = &whole.springs[at..][..n];
+                signs[k] = if e.end { -1.0 } else { 1.0 };
+            }
+            sum_entries(&mut sum[..n], &t, &signs, g == 0);
+        }
+        whole.sums[k_sum] = sum;
+    }
 }
 
 /// Copies `src` into `dst` with non-temporal stores where the CPU has them: the next state of
@@ -1190,7 +1471,10 @@ macro_rules! stage {
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch));
-stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, r: usize, row: &StateRow, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
+stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, first: usize, n: usize, block: &mut StateRow));
+stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, whole: &mut WholeBlock, wide: bool));
+stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock));
+stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, first: usize, state: Columns<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
 stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool);
@@ -1316,7 +1600,7 @@ fn load_row<K: RowMethod>(
         if let Some(copy) = unchanged {
             copy.copy_from(row, w);
         }
-        method.adjust_row(system, dt, r, w, row);
+        method.adjust_row(system, dt, r * w, w, row);
     }
 }
 
@@ -1327,13 +1611,13 @@ fn update_row<K: RowMethod>(
     method: &K,
     system: &System,
     dt: f64,
-    r: usize,
-    row: &StateRow,
+    first: usize,
+    state: Columns<'_>,
     sums: &[Vec<f64>],
     next_x: &mut [DVec3],
     next_v: &mut [DVec3],
 ) {
-    method.update_row(system, dt, r, row, sums, next_x, next_v);
+    method.update_row(system, dt, first, state, sums, next_x, next_v);
 }
 
 /// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
@@ -1420,9 +1704,11 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
     let end_channel = K::END_CHANNEL;
     for (k_sum, sum) in scratch.sums.iter_mut().enumerate() {
         let sum = &mut sum[..w];
-        sum.fill(0.0);
+        if stencil.order.is_empty() {
+            sum.fill(0.0);
+        }
         let (term, axis) = (k_sum / 3, k_sum % 3);
-        for group in stencil.order.chunks(GATHER_GROUP) {
+        for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
             let mut starts = [ZERO_ROW; GATHER_GROUP];
             let mut signs = [1.0; GATHER_GROUP];
             for (k, e) in group.iter().enumerate() {
@@ -1445,24 +1731,35 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
             let (springs, zeros) = (&scratch.springs, &scratch.zeros[..w]);
             let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
             let t: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
-            let negative = (0..GATHER_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
-            // The sign patterns of the built-in cloths' order (structural, shear, bend, each
-            // as end, end, start, start) get their own loops: a subtraction is one operation,
-            // a multiplication by −1 and an addition two.
-            match negative {
-                0b11_0011 => sum_group::<0b11_0011>(sum, &t),
-                0b00_1100 => sum_group::<0b00_1100>(sum, &t),
-                _ => sum_group_signed(sum, &t, &signs),
-            }
+            sum_entries(sum, &t, &signs, g == 0);
         }
     }
 }
 
-/// `sum[c] ± t[k][c]` for each entry `k` in order, `−` where bit `k` of `NEGATIVE` is set.
+/// `sum ± t[k]` for each entry `k` of a group in order, from `+0` for the `first` group (a
+/// sum is `0 + t₁ + t₂ + …`) or from `sum`.
 #[inline(always)]
-fn sum_group<const NEGATIVE: u32>(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP]) {
+fn sum_entries(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; GATHER_GROUP], first: bool) {
+    let negative = (0..GATHER_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
+    // The sign patterns of the built-in cloths' order (structural, shear, bend, each as end,
+    // end, start, start) get their own loops: a subtraction is one operation, a
+    // multiplication by −1 and an addition two.
+    match (negative, first) {
+        (0b11_0011, true) => sum_group::<0b11_0011, true>(sum, t),
+        (0b11_0011, false) => sum_group::<0b11_0011, false>(sum, t),
+        (0b00_1100, true) => sum_group::<0b00_1100, true>(sum, t),
+        (0b00_1100, false) => sum_group::<0b00_1100, false>(sum, t),
+        (_, true) => sum_group_signed::<true>(sum, t, signs),
+        (_, false) => sum_group_signed::<false>(sum, t, signs),
+    }
+}
+
+/// `sum[c] ± t[k][c]` for each entry `k` in order, `−` where bit `k` of `NEGATIVE` is set;
+/// from `+0` instead of `sum[c]` when `FROM_ZERO`.
+#[inline(always)]
+fn sum_group<const NEGATIVE: u32, const FROM_ZERO: bool>(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP]) {
     for c in 0..sum.len() {
-        let mut s = sum[c];
+        let mut s = if FROM_ZERO { 0.0 } else { sum[c] };
         for (k, t) in t.iter().enumerate() {
             if NEGATIVE >> k & 1 == 1 {
                 s -= t[c];
@@ -1474,11 +1771,12 @@ fn sum_group<const NEGATIVE: u32>(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP]) {
     }
 }
 
-/// `sum[c] + σ_k·t[k][c]` for each entry `k` in order: any sign pattern.
+/// `sum[c] + σ_k·t[k][c]` for each entry `k` in order: any sign pattern (from `+0` when
+/// `FROM_ZERO`).
 #[inline(always)]
-fn sum_group_signed(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; GATHER_GROUP]) {
+fn sum_group_signed<const FROM_ZERO: bool>(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; GATHER_GROUP]) {
     for c in 0..sum.len() {
-        let mut s = sum[c];
+        let mut s = if FROM_ZERO { 0.0 } else { sum[c] };
         for k in 0..GATHER_GROUP {
             s += signs[k] * t[k][c];
         }
@@ -1488,6 +1786,65 @@ fn sum_group_signed(sum: &mut [f64], t: &[&[f64]; GATHER_GROUP], signs: &[f64; G
 
 /// Entries summed per pass of [`gather_row`].
 const GATHER_GROUP: usize = 6;
+
+/// Checks that blocks stepped whole give the bits of blocks stepped row by row for `method`
+/// (whose per-direction data must cover six directions, and whose per-particle data, 2000
+/// particles): on cloths of odd and even widths, one with the bend springs left out, on 1, 2
+/// and 3 threads (uneven blocks), by `step` and by `steps_within`, whose verdict on bounds that
+/// break must agree too (part-way, for the reference).
+#[cfg(test)]
+pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
+    use crate::system::Springs;
+    let full = |name: &str| crate::scene::load(name).unwrap().build().unwrap();
+    let unbent = {
+        let sys = full("cloth-21x30");
+        let (sp, mut kept) = (&sys.springs, Springs::default());
+        for s in 0..sp.len() {
+            let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
+            if (i / 21).abs_diff(j / 21) < 2 && (i % 21).abs_diff(j % 21) < 2 {
+                kept.push(i, j, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
+            }
+        }
+        System::new(sys.particles.clone(), kept, sys.gravity, sys.topology).unwrap()
+    };
+    for mut sys in [full("cloth-37x23"), full("warp-cloth-32"), full("cloth-64x24"), unbent] {
+        for (p, v) in sys.particles.velocity.iter_mut().enumerate() {
+            *v = DVec3::new((p as f64 * 0.37).sin(), (p as f64 * 0.11).cos(), 0.2);
+        }
+        sys.particles.external_force[3] = DVec3::new(0.5, -2.0, 0.25);
+        let dt = 2e-3;
+        // Speeds start below 1.5 m/s and gravity raises them: a bound that breaks part-way.
+        let bounds = StateBounds { max_speed: 1.5, max_stretch_ratio: 10.0 };
+        let run = |whole: bool, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut s = sys.clone();
+                let mut runner = runner_for::<K>(&s, crate::stepper::Strategy::Stencil).unwrap().unwrap();
+                runner.set_whole_blocks(whole);
+                for _ in 0..3 {
+                    runner.step(Isa::detect(), method, &mut s, dt);
+                }
+                runner.steps(Isa::detect(), method, &mut s, dt, 4);
+                let mut broken = s.clone();
+                let verdict = runner.steps_within(Isa::detect(), method, &mut broken, dt, 400, Some(&bounds));
+                (s, broken, verdict)
+            })
+        };
+        let bits = |s: &System| {
+            let (x, v) = (&s.particles.position, &s.particles.velocity);
+            x.iter().chain(v).map(|p| p.to_array().map(f64::to_bits)).collect::<Vec<_>>()
+        };
+        let (rows, rows_broken, rows_verdict) = run(false, 1);
+        assert!(rows_verdict.is_some(), "the bound breaks");
+        for threads in [1, 2, 3] {
+            let (whole, whole_broken, verdict) = run(true, threads);
+            let case = format!("{} particles, {threads} threads", sys.len());
+            assert_eq!(bits(&whole), bits(&rows), "{case}");
+            assert_eq!(verdict, rows_verdict, "{case}");
+            assert_eq!(bits(&whole_broken), bits(&rows_broken), "{case}");
+        }
+    }
+}
 
 /// Checks that `method`'s AVX-512F spring rows give the bits of its generic ones, and the same
 /// longest spring, on rows of 1 to 40 springs with random states, some holding a NaN or an
@@ -1653,7 +2010,7 @@ mod tests {
         assert_eq!(key(&forward), back);
     }
 
-    /// A method whose update panics on one row of the second block.
+    /// A method whose update panics on one particle of the second block.
     struct PanicsOnRow(usize);
 
     impl RowMethod for PanicsOnRow {
@@ -1679,13 +2036,13 @@ mod tests {
             &self,
             _: &System,
             _: f64,
-            r: usize,
-            _: &StateRow,
+            first: usize,
+            _: Columns<'_>,
             _: &[Vec<f64>],
             x: &mut [DVec3],
             v: &mut [DVec3],
         ) {
-            assert_ne!(r, self.0, "a bug on row {r}");
+            assert!(!(first..first + x.len()).contains(&self.0), "a bug at particle {}", self.0);
             x.fill(DVec3::ONE);
             v.fill(DVec3::ZERO);
         }
@@ -1701,9 +2058,10 @@ mod tests {
         let outcome = pool.install(|| {
             let mut runner = runner_for::<PanicsOnRow>(&sys, crate::stepper::Strategy::Stencil).unwrap().unwrap();
             assert!(runner.blocks.len() == 2, "two blocks on two threads");
-            let row = runner.block_rows + 3;
+            // A particle of the second block's fourth row.
+            let particle = (runner.block_rows + 3) * 32 + 5;
             std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                runner.steps(Isa::detect(), &PanicsOnRow(row), &mut sys, 1e-3, 5);
+                runner.steps(Isa::detect(), &PanicsOnRow(particle), &mut sys, 1e-3, 5);
             }))
         });
         assert!(outcome.is_err(), "the panic reaches the caller");

@@ -42,7 +42,7 @@
 //! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
@@ -427,9 +427,9 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     /// The row's state after the external step: `v ← v + Δt (g + f_ext/m)`, `x ← x + Δt v`
     /// (the operations of [`external_step`]; pinned particles keep theirs).
     #[inline(always)]
-    fn adjust_row(&self, system: &System, dt: f64, r: usize, w: usize, row: &mut StateRow) {
+    fn adjust_row(&self, system: &System, dt: f64, first: usize, w: usize, row: &mut StateRow) {
         let ps = &system.particles;
-        let range = r * w..(r + 1) * w;
+        let range = first..first + w;
         let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
         let g = system.gravity;
         let [x, y, z] = &mut row.x;
@@ -501,17 +501,18 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         &self,
         system: &System,
         _dt: f64,
-        r: usize,
-        row: &StateRow,
+        first: usize,
+        state: Columns<'_>,
         sums: &[Vec<f64>],
         next_x: &mut [DVec3],
         next_v: &mut [DVec3],
     ) {
         let w = next_x.len();
-        let range = r * w..(r + 1) * w;
+        let range = first..first + w;
         let (inv_mass, inv_n) = (&system.particles.inv_mass[range.clone()], &self.inv_valence[range]);
         let next_v = &mut next_v[..w];
-        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
         let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
         let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
         for c in 0..w {
@@ -568,5 +569,16 @@ mod tests {
         let (model, frames) = lk::fitted_looking_model();
         let method = AveragedRows { model: &model, frames: &frames, inv_valence: &[] };
         grid_stencil::assert_avx512_spring_rows_match(&method, frames.len());
+    }
+
+    /// Blocks stepped whole give the bits of blocks stepped row by row (external step in the
+    /// load, checked on the state as it was).
+    #[test]
+    fn whole_blocks_give_the_bits_of_rows() {
+        let (model, _) = lk::fitted_looking_model();
+        let frames = lk::full_cloth_frames(model.frame.rest_length);
+        let inv_valence: Vec<f64> = (0..2000).map(|p| 1.0 / (3 + p % 6) as f64).collect();
+        let method = AveragedRows { model: &model, frames: &frames, inv_valence: &inv_valence };
+        grid_stencil::assert_whole_blocks_match(&method);
     }
 }

@@ -64,6 +64,14 @@ pub(crate) fn fitted_looking_model() -> (crate::learning::LinearSpring, [ClassFr
     (model, frames)
 }
 
+/// The frames of the six stencil directions of a full `cloth-37x23` for a model trained at
+/// `rest_length` (tests of the stencil forms on several cloths: all have those directions).
+#[cfg(test)]
+pub(crate) fn full_cloth_frames(rest_length: f64) -> ClassFrames {
+    let cloth = crate::scene::load("cloth-37x23").unwrap().build().unwrap();
+    class_frames(&super::grid_stencil::GridStencil::detect(&cloth).unwrap().classes(), rest_length)
+}
+
 /// The [`ClassFrame`] of every spring class, in class order.
 pub type ClassFrames = Vec<ClassFrame>;
 

@@ -42,7 +42,7 @@
 //! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
 //! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
@@ -427,19 +427,20 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
         &self,
         system: &System,
         dt: f64,
-        r: usize,
-        row: &StateRow,
+        first: usize,
+        state: Columns<'_>,
         sums: &[Vec<f64>],
         next_x: &mut [DVec3],
         next_v: &mut [DVec3],
     ) {
         let w = next_x.len();
         let ps = &system.particles;
-        let range = r * w..(r + 1) * w;
+        let range = first..first + w;
         let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
         let g = system.gravity;
         let next_v = &mut next_v[..w];
-        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
         let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
         let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
         let dt2 = dt * dt;
@@ -510,5 +511,19 @@ mod tests {
             training_mass: model.frame.mass,
         };
         grid_stencil::assert_avx512_spring_rows_match(&method, frames.len());
+    }
+
+    /// Blocks stepped whole give the bits of blocks stepped row by row.
+    #[test]
+    fn whole_blocks_give_the_bits_of_rows() {
+        let (model, _) = lk::fitted_looking_model();
+        let frames = lk::full_cloth_frames(model.frame.rest_length);
+        let method = SuperposedRows {
+            model: &model,
+            frames: &frames,
+            train_dt: model.frame.dt,
+            training_mass: model.frame.mass,
+        };
+        grid_stencil::assert_whole_blocks_match(&method);
     }
 }

@@ -24,7 +24,7 @@
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
 
-use super::grid_stencil::{self, GridStencil, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::{StageTimes, StateBounds, Stepper};
 use crate::error::{Error, Result};
@@ -342,19 +342,20 @@ impl RowMethod for SpringForceRows {
         &self,
         system: &System,
         dt: f64,
-        r: usize,
-        row: &StateRow,
+        first: usize,
+        state: Columns<'_>,
         sums: &[Vec<f64>],
         next_x: &mut [DVec3],
         next_v: &mut [DVec3],
     ) {
         let w = next_x.len();
         let ps = &system.particles;
-        let range = r * w..(r + 1) * w;
+        let range = first..first + w;
         let (mass, inv_mass, ext) = (&ps.mass[range.clone()], &ps.inv_mass[range.clone()], &ps.external_force[range]);
         let g = system.gravity;
         let next_v = &mut next_v[..w];
-        let ([x0, y0, z0], [vx0, vy0, vz0]) = row.columns(0..w);
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
         let [fx, fy, fz] = sums else { unreachable!("one sum") };
         let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
         for c in 0..w {
@@ -377,6 +378,14 @@ impl RowMethod for SpringForceRows {
 mod tests {
     use super::*;
     use crate::scene;
+
+    /// Blocks stepped whole give the bits of blocks stepped row by row.
+    #[test]
+    fn whole_blocks_give_the_bits_of_rows() {
+        let sys = scene::load("cloth-37x23").unwrap().build().unwrap();
+        let stencil = grid_stencil::GridStencil::detect(&sys).unwrap();
+        grid_stencil::assert_whole_blocks_match(&SpringForceRows { classes: stencil.classes() });
+    }
 
     /// The next state streamed to memory (non-temporal stores, used above 64 MiB of state) is
     /// the same bits as the one stored plainly, on one block and on several threads.
