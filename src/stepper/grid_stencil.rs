@@ -69,7 +69,7 @@ pub const MIN_BLOCK_PARTICLES: usize = 512;
 /// (measured on warp-cloth-32); below it the step runs the whole grid as one block.
 pub const MIN_PARALLEL_STEP_PARTICLES: usize = 2048;
 
-/// Largest scratch, in bytes, of a block that is stepped whole ([`step_whole_block`]): every
+/// Largest scratch, in bytes, of a block that is stepped whole (see the module docs): every
 /// stage once over all of the block's rows instead of once per row. A small grid's short rows
 /// pay each stage's fixed cost per row (a 32-wide row is four vector chunks a direction);
 /// stepped whole, its block's terms stay in the L2 cache (2 MiB a core here, and the block's
@@ -78,7 +78,7 @@ pub const WHOLE_BLOCK_MAX_BYTES: usize = 7 << 18;
 
 /// Rows up to this wide are stepped whole wherever the block fits: their fixed costs per row
 /// outweigh the L1 cache that keeps a ring of them. Wider rows are stepped whole only where
-/// their ring would not fit in [`L1_BYTES`] anyway (measured: a 64-wide reference step is 2 %
+/// their ring would not fit in the L1 cache (48 KiB here) anyway (measured: a 64-wide reference step is 2 %
 /// slower stepped whole, a 64-wide superposed step 12 % faster).
 pub const WHOLE_BLOCK_SHORT_ROW: usize = 32;
 
