@@ -1200,7 +1200,16 @@ fn step_block<K: RowMethod>(
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
             if scratch.stream {
                 let (ox, ov) = (&mut scratch.out_x, &mut scratch.out_v);
-                wide.update_row(method, system, dt, r * w, scratch.state[r % RING].columns(0..w), &scratch.sums, ox, ov);
+                wide.update_row(
+                    method,
+                    system,
+                    dt,
+                    r * w,
+                    scratch.state[r % RING].columns(0..w),
+                    &scratch.sums,
+                    ox,
+                    ov,
+                );
                 stream_copy(ox, x);
                 stream_copy(ov, v);
             } else {
@@ -1289,7 +1298,13 @@ fn load_block<K: RowMethod>(
 /// row's last (zeros for rows whose springs would leave the grid). The springs that long row
 /// computes between two rows, which do not exist, get zero terms.
 #[inline(always)]
-fn spring_block<K: RowMethod>(stencil: &GridStencil, method: &K, rows: Range<usize>, whole: &mut WholeBlock, wide: bool) {
+fn spring_block<K: RowMethod>(
+    stencil: &GridStencil,
+    method: &K,
+    rows: Range<usize>,
+    whole: &mut WholeBlock,
+    wide: bool,
+) {
     let (w, h) = (stencil.width, stencil.height);
     let (front, plane, planes) = (whole.front, whole.plane, whole.channels * 3);
     for (d, dir) in stencil.directions.iter().enumerate() {
