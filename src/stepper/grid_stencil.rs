@@ -533,27 +533,26 @@ impl WholeBlock {
     /// ring would not fit in the L1 cache.
     fn for_block(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Option<Self> {
         let w = stencil.width;
-        let whole = WholeBlock::new(stencil, channels, sums, rows);
+        let shape = WholeShape::of(stencil, channels, rows);
+        let values = shape.springs + 6 * shape.state + (sums * 3 + 1) * rows * w;
+        let ring = RING * shape.planes * padded(w);
         let size = std::mem::size_of::<f64>();
-        let values = whole.springs.len() + 6 * whole.state.x[0].len() + (whole.sums.len() + 1) * whole.zeros.len();
-        let ring = RING * stencil.directions.len() * channels * 3 * padded(w);
         let fits = values * size <= WHOLE_BLOCK_MAX_BYTES;
-        (fits && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES)).then_some(whole)
+        (fits && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES))
+            .then(|| WholeBlock::new(stencil, channels, sums, rows))
     }
 
     /// The scratch for blocks of `rows` rows, whatever its size.
     fn new(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Self {
         let w = stencil.width;
-        let front = (MAX_ROW_OFFSET * w + LINE).next_multiple_of(LINE);
-        let plane = (front + (rows + MAX_ROW_OFFSET) * w + LINE).next_multiple_of(LINE);
-        let planes = stencil.directions.len() * channels * 3;
+        let shape = WholeShape::of(stencil, channels, rows);
         WholeBlock {
             rows,
             channels,
-            state: StateRow::new((rows + 2 * MAX_ROW_OFFSET) * w),
-            springs: vec![0.0; planes * plane + LINE],
-            plane,
-            front,
+            state: StateRow::new(shape.state),
+            springs: vec![0.0; shape.springs],
+            plane: shape.plane,
+            front: shape.front,
             sums: vec![vec![0.0; rows * w]; sums * 3],
             zeros: vec![0.0; rows * w],
         }
@@ -563,6 +562,27 @@ impl WholeBlock {
     fn plane_at(&self, direction: usize, channel: usize, axis: usize) -> usize {
         let aligned = self.springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
         aligned + ((direction * self.channels + channel) * 3 + axis) * self.plane
+    }
+}
+
+/// The lengths of a [`WholeBlock`]'s buffers (counted before any is allocated).
+struct WholeShape {
+    front: usize,
+    plane: usize,
+    planes: usize,
+    /// Values in the spring planes, with a cache line of slack to align them.
+    springs: usize,
+    /// Columns of the state.
+    state: usize,
+}
+
+impl WholeShape {
+    fn of(stencil: &GridStencil, channels: usize, rows: usize) -> Self {
+        let w = stencil.width;
+        let front = (MAX_ROW_OFFSET * w + LINE).next_multiple_of(LINE);
+        let plane = (front + (rows + MAX_ROW_OFFSET) * w + LINE).next_multiple_of(LINE);
+        let planes = stencil.directions.len() * channels * 3;
+        WholeShape { front, plane, planes, springs: planes * plane + LINE, state: (rows + 2 * MAX_ROW_OFFSET) * w }
     }
 }
 
@@ -773,8 +793,8 @@ impl StencilRunner {
     }
 
     /// Whether the blocks are stepped whole ([`WHOLE_BLOCK_MAX_BYTES`]).
-    #[must_use]
-    pub fn whole_blocks(&self) -> bool {
+    #[cfg(test)]
+    pub(crate) fn whole_blocks(&self) -> bool {
         self.blocks.first().is_some_and(|b| b.whole.is_some())
     }
 
@@ -1143,7 +1163,8 @@ pub fn blocks(width: usize, height: usize, threads: usize) -> (usize, usize) {
 /// `method`, into `next_x` and `next_v`. With `bounds`, also checks the state it reads, as
 /// it loads it (from a second copy of the rows where the method's load changes them,
 /// [`RowMethod::RING_HOLDS_STATE`]), and returns whether the block's rows and the springs
-/// starting on them keep within the bounds; otherwise true.
+/// starting on them keep within the bounds; otherwise true. A block whose scratch was made
+/// for stepping it whole goes to [`step_whole_block`].
 ///
 /// The stages, in order (see the module docs). Each is its own function, compiled for AVX-512F
 /// where the CPU has it (twice the vector registers, which the learnt methods' 6–12 term rows
@@ -1828,7 +1849,8 @@ pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
         }
         sys.particles.external_force[3] = DVec3::new(0.5, -2.0, 0.25);
         let dt = 2e-3;
-        // Speeds start below 1.5 m/s and gravity raises them: a bound that breaks part-way.
+        // Speeds start below 1.5 m/s: gravity raises them past it part-way through the
+        // reference's run; the learnt test models break it at once.
         let bounds = StateBounds { max_speed: 1.5, max_stretch_ratio: 10.0 };
         let run = |whole: bool, threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
@@ -2081,6 +2103,65 @@ mod tests {
         });
         assert!(outcome.is_err(), "the panic reaches the caller");
         assert_eq!((sys.particles.position.len(), sys.particles.velocity.len()), (n, n));
+    }
+
+    /// Which blocks are stepped whole: short rows that fit, and wider rows whose ring would
+    /// leave the L1 cache; never a grid too large for the L2 cache.
+    #[test]
+    fn small_blocks_with_short_rows_or_a_large_ring_are_stepped_whole() {
+        use crate::stepper::semi_implicit_euler::SpringForceRows;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let whole = |name: &str, wide_ring: bool| {
+            let sys = cloth(name);
+            pool.install(|| {
+                let stencil = GridStencil::detect(&sys).unwrap();
+                if wide_ring {
+                    // Four channels: the averaged assembly's ring.
+                    StencilRunner::new::<FourChannels>(&sys, stencil).whole_blocks()
+                } else {
+                    StencilRunner::new::<SpringForceRows>(&sys, stencil).whole_blocks()
+                }
+            })
+        };
+        assert!(whole("warp-cloth-32", false), "32 wide");
+        assert!(!whole("warp-cloth-64", false), "64 wide, a 35 KB ring that fits the L1");
+        assert!(whole("cloth-64x12", true), "64 wide, a 138 KB ring, 12 rows");
+        assert!(!whole("warp-cloth-64", true), "64 × 64 with four channels: 2.9 MB");
+        assert!(!whole("warp-cloth-128", false), "128 × 128: 1.9 MB");
+    }
+
+    /// A method with the averaged assembly's channel counts, for sizing its scratch.
+    struct FourChannels;
+
+    impl RowMethod for FourChannels {
+        const CHANNELS: usize = 4;
+        const END_CHANNEL: usize = 2;
+        const SUMS: usize = 2;
+        fn spring_row(
+            &self,
+            _: usize,
+            _: &StateRow,
+            _: &StateRow,
+            _: std::ops::Range<usize>,
+            _: usize,
+            _: &mut [&mut [f64]],
+            _: Option<&mut f64>,
+        ) {
+            unreachable!("only sized")
+        }
+        #[allow(clippy::too_many_arguments)]
+        fn update_row(
+            &self,
+            _: &System,
+            _: f64,
+            _: usize,
+            _: Columns<'_>,
+            _: &[Vec<f64>],
+            _: &mut [DVec3],
+            _: &mut [DVec3],
+        ) {
+            unreachable!("only sized")
+        }
     }
 
     #[test]
