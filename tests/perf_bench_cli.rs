@@ -105,6 +105,9 @@ fn bad_flags_name_the_value() {
     let out = bench(&["--quick", "--methods", "msm-warp"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("msm-warp"));
+    let out = bench(&["--quick", "--rounds", "0"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("rounds"), "{}", String::from_utf8_lossy(&out.stderr));
     let out = bench(&["--scenes", "no-such-scene"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scene"));
@@ -123,4 +126,23 @@ fn the_table_gives_each_method_its_ratio_to_the_reference() {
     let (reference, learnt) = (lines.next().unwrap(), lines.next().unwrap());
     assert!(reference.contains("msm-semi-implicit") && ratio(reference) == 1.0, "{text}");
     assert!(learnt.contains("learnt-superposed") && ratio(learnt) > 0.0, "{text}");
+}
+
+/// `--rounds N`: every case runs N times, round after round, and its line gathers the samples
+/// of all its rounds.
+#[test]
+fn rounds_gather_the_samples_of_every_round() {
+    let out = quick_warp_cloth_32("1,2", &["--json", "--rounds", "3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 4, "one object per case, not per round:\n{text}");
+    for v in &lines {
+        assert_eq!((v["rounds"].as_u64(), v["samples"].as_u64()), (Some(3), Some(6)), "{v}");
+        assert_eq!(v["sample_ms_per_step"].as_array().map(Vec::len), Some(6), "{v}");
+    }
+    let table = quick_warp_cloth_32("1", &["--rounds", "2"]);
+    assert!(table.status.success());
+    let text = String::from_utf8(table.stdout).unwrap();
+    assert_eq!(text.lines().count(), 3, "a header and one row per case:\n{text}");
 }

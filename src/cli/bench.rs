@@ -3,6 +3,7 @@
 //! Prints a table, or with `--json` one JSON object per case (one line each). See
 //! `regcloth::experiments::bench` for what is timed and how.
 
+use super::progress::Progress;
 use regcloth::experiments::bench::{self, Method, Timing};
 
 /// Arguments of `regcloth bench`.
@@ -24,6 +25,12 @@ pub struct Args {
     /// Samples per case; the reported time is their median (default 15, 3 with --quick).
     #[arg(long)]
     samples: Option<usize>,
+    /// Rounds over all the cases (default 1). With N > 1 every case runs once per round, round
+    /// after round, and its result gathers the samples of all its rounds (`rounds` in
+    /// --json): a host whose load changes from minute to minute then disturbs one round of a
+    /// case, not all its samples. The table comes at the end, with a progress bar meanwhile.
+    #[arg(long)]
+    rounds: Option<usize>,
     /// Shortest sample, ms (default 50, 5 with --quick).
     #[arg(long)]
     min_sample_ms: Option<f64>,
@@ -76,6 +83,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(ms) = args.min_sample_ms {
         timing.min_sample_ms = ms;
+    }
+    if let Some(n) = args.rounds {
+        timing.rounds = n;
     }
     timing.guarded = args.guarded;
     timing.stages = args.stages;
@@ -134,30 +144,60 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "vs msm"
         );
     }
-    let mut staged: Vec<bench::CaseResult> = Vec::new();
-    let mut one_thread: Vec<(String, Method, f64)> = Vec::new();
-    // The reference's time per scene and thread count, for the `vs msm` column: each method's
-    // step over the reference step of the same run.
-    let mut reference: Vec<(String, usize, f64)> = Vec::new();
-    for case in bench::cases(&scenes, &methods, &threads) {
-        let r = bench::run_case(&case, &timing)?;
-        if args.json {
+    let cases = bench::cases(&scenes, &methods, &threads);
+    let mut table = Table::default();
+    if timing.rounds == 1 {
+        // One round: each case as soon as it is timed.
+        for case in &cases {
+            table.emit(bench::run_case(case, &timing)?, args.json)?;
+        }
+    } else {
+        let mut progress = Progress::new("bench", (cases.len() * timing.rounds) as u64);
+        let results = bench::run_cases(&cases, &timing, |k| progress.set(k as u64))?;
+        progress.finish();
+        for r in results {
+            table.emit(r, args.json)?;
+        }
+    }
+    let staged = table.staged;
+    if !staged.is_empty() {
+        print_stages(&staged);
+        print_stage_excess(&staged);
+    }
+    Ok(())
+}
+
+/// The rows printed so far, for the columns that refer to other rows (`speedup` over the
+/// same case on one thread, `vs msm` over the reference step of the same scene and threads).
+#[derive(Default)]
+struct Table {
+    one_thread: Vec<(String, Method, f64)>,
+    reference: Vec<(String, usize, f64)>,
+    staged: Vec<bench::CaseResult>,
+}
+
+impl Table {
+    /// Prints one case: its JSON object, or its table row.
+    fn emit(&mut self, r: bench::CaseResult, json: bool) -> anyhow::Result<()> {
+        if json {
             println!("{}", serde_json::to_string(&r)?);
-            continue;
+            return Ok(());
         }
-        if case.threads == 1 {
-            one_thread.push((case.scene.clone(), case.method, r.ms_per_step));
+        if r.threads == 1 {
+            self.one_thread.push((r.scene.clone(), r.method, r.ms_per_step));
         }
-        let speedup = one_thread
+        let speedup = self
+            .one_thread
             .iter()
-            .find(|(s, m, _)| *s == case.scene && *m == case.method)
+            .find(|(s, m, _)| *s == r.scene && *m == r.method)
             .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
-        if case.method == Method::MsmSemiImplicit {
-            reference.push((case.scene.clone(), case.threads, r.ms_per_step));
+        if r.method == Method::MsmSemiImplicit {
+            self.reference.push((r.scene.clone(), r.threads, r.ms_per_step));
         }
-        let vs_reference = reference
+        let vs_reference = self
+            .reference
             .iter()
-            .find(|(s, t, _)| *s == case.scene && *t == case.threads)
+            .find(|(s, t, _)| *s == r.scene && *t == r.threads)
             .map_or("-".to_owned(), |(_, _, t_ref)| format!("{:.2}x", r.ms_per_step / t_ref));
         println!(
             "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7}{}",
@@ -176,14 +216,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if r.finite { "" } else { "  (diverged: timing meaningless)" }
         );
         if r.stage_ms_per_step.is_some() {
-            staged.push(r);
+            self.staged.push(r);
         }
+        Ok(())
     }
-    if !staged.is_empty() {
-        print_stages(&staged);
-        print_stage_excess(&staged);
-    }
-    Ok(())
 }
 
 /// Where each step's time goes: the CPU time per step of each stage, summed over the

@@ -7,6 +7,12 @@
 //! [`std::time::Instant`]. The result is the **median** ms per step over the samples, with
 //! the minimum and every sample kept.
 //!
+//! With [`Timing::rounds`] above one, [`run_cases`] runs every case once per round, round after
+//! round, and merges each case's rounds ([`CaseResult::merge_rounds`]): the median and minimum
+//! over all the samples of all the rounds. A host whose load changes from one minute to the
+//! next then disturbs one round of a case instead of all of its samples, and the cases of one
+//! round (the reference and the learnt steps of one scene, say) run minutes apart from nothing.
+//!
 //! A frame is the scene's substeps in one `Stepper::steps` call, as a user steps a frame
 //! (and as Warp's benchmark launches a frame's substeps): a threaded stepper keeps its
 //! threads for the whole frame. Only the steps are timed: no recording, and no divergence
@@ -148,11 +154,14 @@ pub struct Timing {
     /// the step timed ([`Stepper::time_stages`]), for [`CaseResult::stage_ms_per_step`].
     /// Default false.
     pub stages: bool,
+    /// Rounds over all the cases ([`run_cases`]); each case's result merges the samples of
+    /// all its rounds. Default 1.
+    pub rounds: usize,
 }
 
 impl Default for Timing {
     fn default() -> Self {
-        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0, guarded: false, stages: false }
+        Timing { samples: 15, min_sample_ms: 50.0, warmup_ms: 300.0, guarded: false, stages: false, rounds: 1 }
     }
 }
 
@@ -160,13 +169,16 @@ impl Timing {
     /// The short timing of `--quick`: 3 samples of at least 5 ms after 20 ms of warm-up.
     #[must_use]
     pub fn quick() -> Self {
-        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0, guarded: false, stages: false }
+        Timing { samples: 3, min_sample_ms: 5.0, warmup_ms: 20.0, guarded: false, stages: false, rounds: 1 }
     }
 
     /// Checks the fields.
     pub fn check(&self) -> Result<()> {
         if self.samples == 0 {
             return Err(Error::invalid("samples", 0, "must be at least 1"));
+        }
+        if self.rounds == 0 {
+            return Err(Error::invalid("rounds", 0, "must be at least 1"));
         }
         for (name, v) in [("min_sample_ms", self.min_sample_ms), ("warmup_ms", self.warmup_ms)] {
             if !(v.is_finite() && v >= 0.0) {
@@ -213,11 +225,14 @@ pub struct CaseResult {
     pub median_ms_per_step: f64,
     /// Fastest sample, ms per step.
     pub min_ms_per_step: f64,
-    /// Number of samples.
+    /// Number of samples (over all the rounds).
     pub samples: usize,
-    /// Steps timed by each sample.
+    /// Rounds the samples come from ([`Timing::rounds`]).
+    pub rounds: usize,
+    /// Steps timed by each sample (the fewest of any round: each round sizes its samples
+    /// after its own warm-up).
     pub steps_per_sample: usize,
-    /// Every sample, ms per step, in the order they ran.
+    /// Every sample, ms per step, in the order they ran (round after round).
     pub sample_ms_per_step: Vec<f64>,
     /// Whether every position and velocity was finite after the last sample.
     pub finite: bool,
@@ -226,7 +241,8 @@ pub struct CaseResult {
     /// Whether every step's state was checked ([`Timing::guarded`]).
     pub guarded: bool,
     /// CPU time per step in each stage, summed over the threads ([`Timing::stages`]; `None`
-    /// when not asked for, or for a stepper whose step has no stages).
+    /// when not asked for, or for a stepper whose step has no stages); over several rounds,
+    /// each stage's median over the rounds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stage_ms_per_step: Option<StageMs>,
 }
@@ -382,6 +398,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         median_ms_per_step: ms,
         min_ms_per_step: min,
         samples: samples.len(),
+        rounds: 1,
         steps_per_sample,
         sample_ms_per_step: samples,
         finite,
@@ -389,6 +406,67 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         guarded: timing.guarded,
         stage_ms_per_step: stages,
     })
+}
+
+impl CaseResult {
+    /// One result from the results of the same case in several rounds: the median and
+    /// minimum over all their samples, the fewest steps per sample, each stage's median over
+    /// the rounds, finite only if every round was. `None` when `rounds` is empty or its
+    /// results are not all of one case.
+    #[must_use]
+    pub fn merge_rounds(rounds: &[CaseResult]) -> Option<CaseResult> {
+        let first = rounds.first()?;
+        let same = |r: &CaseResult| r.scene == first.scene && r.method == first.method && r.threads == first.threads;
+        if !rounds.iter().all(same) {
+            return None;
+        }
+        let samples: Vec<f64> = rounds.iter().flat_map(|r| r.sample_ms_per_step.iter().copied()).collect();
+        let ms = median(&samples);
+        let stage = |pick: fn(&StageMs) -> f64| -> Option<f64> {
+            let values: Option<Vec<f64>> = rounds.iter().map(|r| r.stage_ms_per_step.as_ref().map(pick)).collect();
+            values.map(|v| median(&v))
+        };
+        let stage_ms_per_step = (|| {
+            Some(StageMs {
+                load: stage(|s| s.load)?,
+                springs: stage(|s| s.springs)?,
+                gather: stage(|s| s.gather)?,
+                update: stage(|s| s.update)?,
+                check: stage(|s| s.check)?,
+            })
+        })();
+        Some(CaseResult {
+            ms_per_step: ms,
+            ms_per_frame: ms * first.substeps as f64,
+            spring_updates_per_s: first.springs as f64 / (ms * 1e-3),
+            median_ms_per_step: ms,
+            min_ms_per_step: samples.iter().copied().fold(f64::INFINITY, f64::min),
+            samples: samples.len(),
+            rounds: rounds.iter().map(|r| r.rounds).sum(),
+            steps_per_sample: rounds.iter().map(|r| r.steps_per_sample).min().unwrap_or(0),
+            sample_ms_per_step: samples,
+            finite: rounds.iter().all(|r| r.finite),
+            stage_ms_per_step,
+            ..first.clone()
+        })
+    }
+}
+
+/// Times every case, [`Timing::rounds`] times round after round (each round every case once,
+/// in order), and merges each case's rounds ([`CaseResult::merge_rounds`]). `done(k)` is called
+/// after each of the `cases.len() × rounds` runs, with the number run so far.
+pub fn run_cases(cases: &[Case], timing: &Timing, mut done: impl FnMut(usize)) -> Result<Vec<CaseResult>> {
+    timing.check()?;
+    let mut by_case: Vec<Vec<CaseResult>> = vec![Vec::with_capacity(timing.rounds); cases.len()];
+    let mut finished = 0;
+    for _ in 0..timing.rounds {
+        for (case, results) in cases.iter().zip(&mut by_case) {
+            results.push(run_case(case, timing)?);
+            finished += 1;
+            done(finished);
+        }
+    }
+    Ok(by_case.iter().map(|rounds| CaseResult::merge_rounds(rounds).expect("the rounds of one case")).collect())
 }
 
 /// Every combination of `scenes × methods × threads`, in that nesting order.
@@ -478,7 +556,8 @@ mod tests {
     #[test]
     fn a_quick_case_reports_consistent_fields() {
         let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 2 };
-        let timing = Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: false };
+        let timing =
+            Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: false, rounds: 1 };
         let r = run_case(&case, &timing).unwrap();
         assert_eq!(r.particles, 32 * 32);
         assert_eq!(r.samples, 3);
@@ -492,7 +571,7 @@ mod tests {
 
     #[test]
     fn every_method_runs_a_quick_case() {
-        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true, stages: true };
+        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true, stages: true, rounds: 1 };
         for method in Method::ALL {
             let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
             let r = run_case(&case, &timing).unwrap();
@@ -514,5 +593,88 @@ mod tests {
         let case = Case { threads: 1, ..case };
         let timing = Timing { samples: 0, ..Timing::quick() };
         assert!(run_case(&case, &timing).unwrap_err().to_string().contains("samples"));
+        let timing = Timing { rounds: 0, ..Timing::quick() };
+        let err = run_cases(&[case], &timing, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("rounds") && err.contains('0'), "{err}");
+    }
+
+    /// A result with the given samples and stage times (the other fields as a run gives them).
+    fn result_with(samples: &[f64], steps_per_sample: usize, gather_ms: Option<f64>) -> CaseResult {
+        let ms = median(samples);
+        CaseResult {
+            scene: "warp-cloth-32".into(),
+            method: Method::LearntSuperposed,
+            threads: 2,
+            particles: 1024,
+            springs: 5826,
+            substeps: 16,
+            ms_per_step: ms,
+            ms_per_frame: 16.0 * ms,
+            spring_updates_per_s: 5826.0 / (ms * 1e-3),
+            median_ms_per_step: ms,
+            min_ms_per_step: samples.iter().copied().fold(f64::INFINITY, f64::min),
+            samples: samples.len(),
+            rounds: 1,
+            steps_per_sample,
+            sample_ms_per_step: samples.to_vec(),
+            finite: true,
+            strategy: Some("stencil"),
+            guarded: false,
+            stage_ms_per_step: gather_ms.map(|gather| StageMs {
+                load: 1.0,
+                springs: 2.0,
+                gather,
+                update: 0.5,
+                check: 0.0,
+            }),
+        }
+    }
+
+    #[test]
+    fn rounds_merge_into_the_median_and_minimum_of_all_their_samples() {
+        let rounds = [
+            result_with(&[1.0, 1.1, 5.0], 40, Some(0.3)),
+            result_with(&[0.9, 1.2, 1.3], 32, Some(0.1)),
+            result_with(&[1.05], 48, Some(0.2)),
+        ];
+        let m = CaseResult::merge_rounds(&rounds).unwrap();
+        // Sorted: 0.9 1.0 1.05 1.1 1.2 1.3 5.0.
+        assert_eq!((m.ms_per_step, m.median_ms_per_step, m.min_ms_per_step), (1.1, 1.1, 0.9));
+        assert_eq!((m.samples, m.rounds, m.steps_per_sample), (7, 3, 32));
+        assert_eq!(m.sample_ms_per_step, [1.0, 1.1, 5.0, 0.9, 1.2, 1.3, 1.05]);
+        assert_eq!(m.ms_per_frame, 16.0 * 1.1);
+        assert_eq!(m.spring_updates_per_s, 5826.0 / (1.1 * 1e-3));
+        assert_eq!(m.stage_ms_per_step.unwrap().gather, 0.2, "each stage's median over the rounds");
+        assert_eq!(m.stage_ms_per_step.unwrap().springs, 2.0);
+        // One round without stage times: the merge has none.
+        let partly = [rounds[0].clone(), result_with(&[1.0], 40, None)];
+        assert!(CaseResult::merge_rounds(&partly).unwrap().stage_ms_per_step.is_none());
+        // One round that diverged: the merge is not finite.
+        let mut diverged = rounds[1].clone();
+        diverged.finite = false;
+        assert!(!CaseResult::merge_rounds(&[rounds[0].clone(), diverged]).unwrap().finite);
+        // Results of different cases do not merge, nor does nothing.
+        let other = CaseResult { threads: 1, ..rounds[1].clone() };
+        assert!(CaseResult::merge_rounds(&[rounds[0].clone(), other]).is_none());
+        assert!(CaseResult::merge_rounds(&[]).is_none());
+    }
+
+    #[test]
+    fn run_cases_runs_every_case_once_per_round_and_merges_them() {
+        let cases: Vec<Case> = [Method::MsmSemiImplicit, Method::LearntSuperposed]
+            .into_iter()
+            .map(|method| Case { scene: "cloth-12x10".into(), method, threads: 1 })
+            .collect();
+        let timing =
+            Timing { samples: 2, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: false, rounds: 3 };
+        let mut calls = Vec::new();
+        let results = run_cases(&cases, &timing, |k| calls.push(k)).unwrap();
+        assert_eq!(calls, [1, 2, 3, 4, 5, 6]);
+        assert_eq!(results.len(), 2);
+        for (r, case) in results.iter().zip(&cases) {
+            assert_eq!((r.method, r.rounds, r.samples, r.sample_ms_per_step.len()), (case.method, 3, 6, 6));
+            assert_eq!(r.ms_per_step, median(&r.sample_ms_per_step));
+            assert!(r.finite);
+        }
     }
 }
