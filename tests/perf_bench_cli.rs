@@ -114,18 +114,25 @@ fn bad_flags_name_the_value() {
 }
 
 /// The table's `vs msm` column: each method's step over the reference step of the same scene
-/// and thread count in the same run (1.00x for the reference itself).
+/// and thread count in the same run (1.00x for the reference itself), on medians and on minima.
 #[test]
 fn the_table_gives_each_method_its_ratio_to_the_reference() {
     let out = quick_warp_cloth_32("1", &[]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let mut lines = text.lines();
-    assert!(lines.next().unwrap().trim_end().ends_with("vs msm"), "{text}");
-    let ratio = |line: &str| line.split_whitespace().last().unwrap().trim_end_matches('x').parse::<f64>().unwrap();
+    assert!(lines.next().unwrap().trim_end().ends_with("vs msm  min vs"), "{text}");
+    let ratios = |line: &str| -> Vec<f64> {
+        let fields: Vec<&str> = line.split_whitespace().collect();
+        fields[fields.len() - 2..].iter().map(|f| f.trim_end_matches('x').parse::<f64>().unwrap()).collect()
+    };
     let (reference, learnt) = (lines.next().unwrap(), lines.next().unwrap());
-    assert!(reference.contains("msm-semi-implicit") && ratio(reference) == 1.0, "{text}");
-    assert!(learnt.contains("learnt-superposed") && ratio(learnt) > 0.0, "{text}");
+    assert!(reference.contains("msm-semi-implicit") && ratios(reference) == [1.0, 1.0], "{text}");
+    assert!(learnt.contains("learnt-superposed") && ratios(learnt).iter().all(|&r| r > 0.0), "{text}");
+    // `min vs` is the ratio of the two fastest samples, as the table prints them.
+    let min = |line: &str| line.split_whitespace().nth(7).unwrap().parse::<f64>().unwrap();
+    let expected = min(learnt) / min(reference);
+    assert!((ratios(learnt)[1] - expected).abs() <= 0.005 + 0.001 * expected, "{text}");
 }
 
 /// `--rounds N`: every case runs N times, round after round, and its line gathers the samples

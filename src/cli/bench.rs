@@ -129,7 +129,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
         println!(
-            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7} {:>7}",
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7} {:>7} {:>7}",
             "scene",
             "method",
             "strategy",
@@ -141,7 +141,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "ms/frame",
             "springs/s",
             "speedup",
-            "vs msm"
+            "vs msm",
+            "min vs"
         );
     }
     let cases = bench::cases(&scenes, &methods, &threads);
@@ -168,11 +169,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 /// The rows printed so far, for the columns that refer to other rows (`speedup` over the
-/// same case on one thread, `vs msm` over the reference step of the same scene and threads).
+/// same case on one thread, `vs msm` over the reference step of the same scene and threads, and
+/// `min vs` the same ratio of the fastest samples, which a loaded host disturbs less).
 #[derive(Default)]
 struct Table {
     one_thread: Vec<(String, Method, f64)>,
-    reference: Vec<(String, usize, f64)>,
+    /// Scene, threads, and the reference's median and minimum ms per step.
+    reference: Vec<(String, usize, f64, f64)>,
     staged: Vec<bench::CaseResult>,
 }
 
@@ -192,15 +195,15 @@ impl Table {
             .find(|(s, m, _)| *s == r.scene && *m == r.method)
             .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
         if r.method == Method::MsmSemiImplicit {
-            self.reference.push((r.scene.clone(), r.threads, r.ms_per_step));
+            self.reference.push((r.scene.clone(), r.threads, r.ms_per_step, r.min_ms_per_step));
         }
-        let vs_reference = self
-            .reference
-            .iter()
-            .find(|(s, t, _)| *s == r.scene && *t == r.threads)
-            .map_or("-".to_owned(), |(_, _, t_ref)| format!("{:.2}x", r.ms_per_step / t_ref));
+        let reference = self.reference.iter().find(|(s, t, _, _)| *s == r.scene && *t == r.threads);
+        let (vs_reference, min_vs_reference) =
+            reference.map_or(("-".to_owned(), "-".to_owned()), |(_, _, median, min)| {
+                (format!("{:.2}x", r.ms_per_step / median), format!("{:.2}x", r.min_ms_per_step / min))
+            });
         println!(
-            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7}{}",
+            "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7} {:>7}{}",
             r.scene,
             r.method.name(),
             r.strategy.unwrap_or("-"),
@@ -213,6 +216,7 @@ impl Table {
             r.spring_updates_per_s,
             speedup,
             vs_reference,
+            min_vs_reference,
             if r.finite { "" } else { "  (diverged: timing meaningless)" }
         );
         if r.stage_ms_per_step.is_some() {
