@@ -147,6 +147,7 @@ fn rounds_gather_the_samples_of_every_round() {
     for v in &lines {
         assert_eq!((v["rounds"].as_u64(), v["samples"].as_u64()), (Some(3), Some(6)), "{v}");
         assert_eq!(v["sample_ms_per_step"].as_array().map(Vec::len), Some(6), "{v}");
+        assert_eq!(v["round_ms_per_step"].as_array().map(Vec::len), Some(3), "one median a round: {v}");
     }
     let table = quick_warp_cloth_32("1", &["--rounds", "2"]);
     assert!(table.status.success());

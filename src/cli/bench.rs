@@ -168,14 +168,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The rows printed so far, for the columns that refer to other rows (`speedup` over the
-/// same case on one thread, `vs msm` over the reference step of the same scene and threads, and
-/// `min vs` the same ratio of the fastest samples, which a loaded host disturbs less).
+/// The rows printed so far, for the columns that refer to other rows: `speedup` over the
+/// same case on one thread and `vs msm` over the reference step of the same scene and threads
+/// (both [`bench::paired_ratio`]: over several rounds, the median of each round's ratio), and
+/// `min vs` the ratio of the fastest samples, which a loaded host disturbs less.
 #[derive(Default)]
 struct Table {
-    one_thread: Vec<(String, Method, f64)>,
-    /// Scene, threads, and the reference's median and minimum ms per step.
-    reference: Vec<(String, usize, f64, f64)>,
+    /// The one-thread results so far.
+    one_thread: Vec<bench::CaseResult>,
+    /// The reference's results so far.
+    reference: Vec<bench::CaseResult>,
     staged: Vec<bench::CaseResult>,
 }
 
@@ -187,21 +189,20 @@ impl Table {
             return Ok(());
         }
         if r.threads == 1 {
-            self.one_thread.push((r.scene.clone(), r.method, r.ms_per_step));
+            self.one_thread.push(r.clone());
         }
         let speedup = self
             .one_thread
             .iter()
-            .find(|(s, m, _)| *s == r.scene && *m == r.method)
-            .map_or(String::new(), |(_, _, t1)| format!("{:.2}x", t1 / r.ms_per_step));
+            .find(|one| one.scene == r.scene && one.method == r.method)
+            .map_or(String::new(), |one| format!("{:.2}x", bench::paired_ratio(one, &r)));
         if r.method == Method::MsmSemiImplicit {
-            self.reference.push((r.scene.clone(), r.threads, r.ms_per_step, r.min_ms_per_step));
+            self.reference.push(r.clone());
         }
-        let reference = self.reference.iter().find(|(s, t, _, _)| *s == r.scene && *t == r.threads);
-        let (vs_reference, min_vs_reference) =
-            reference.map_or(("-".to_owned(), "-".to_owned()), |(_, _, median, min)| {
-                (format!("{:.2}x", r.ms_per_step / median), format!("{:.2}x", r.min_ms_per_step / min))
-            });
+        let reference = self.reference.iter().find(|m| m.scene == r.scene && m.threads == r.threads);
+        let (vs_reference, min_vs_reference) = reference.map_or(("-".to_owned(), "-".to_owned()), |m| {
+            (format!("{:.2}x", bench::paired_ratio(&r, m)), format!("{:.2}x", r.min_ms_per_step / m.min_ms_per_step))
+        });
         println!(
             "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7} {:>7}{}",
             r.scene,

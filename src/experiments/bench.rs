@@ -234,6 +234,8 @@ pub struct CaseResult {
     pub steps_per_sample: usize,
     /// Every sample, ms per step, in the order they ran (round after round).
     pub sample_ms_per_step: Vec<f64>,
+    /// Each round's median ms per step, in round order ([`paired_ratio`] pairs them).
+    pub round_ms_per_step: Vec<f64>,
     /// Whether every position and velocity was finite after the last sample.
     pub finite: bool,
     /// How the stepper ran (`stencil`, `per-spring`, `per-particle`), for steppers that choose.
@@ -400,6 +402,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         samples: samples.len(),
         rounds: 1,
         steps_per_sample,
+        round_ms_per_step: vec![ms],
         sample_ms_per_step: samples,
         finite,
         strategy,
@@ -445,11 +448,26 @@ impl CaseResult {
             rounds: rounds.iter().map(|r| r.rounds).sum(),
             steps_per_sample: rounds.iter().map(|r| r.steps_per_sample).min().unwrap_or(0),
             sample_ms_per_step: samples,
+            round_ms_per_step: rounds.iter().flat_map(|r| r.round_ms_per_step.iter().copied()).collect(),
             finite: rounds.iter().all(|r| r.finite),
             stage_ms_per_step,
             ..first.clone()
         })
     }
+}
+
+/// `a`'s step over `b`'s: the median over the rounds of each round's ratio of medians, when
+/// both ran the same rounds ([`run_cases`]), else the ratio of their medians. Two cases of one
+/// round run seconds apart, so a round's ratio sees one load of the host; the rounds' median
+/// then discards a round that the load changed half-way.
+#[must_use]
+pub fn paired_ratio(a: &CaseResult, b: &CaseResult) -> f64 {
+    let (ra, rb) = (&a.round_ms_per_step, &b.round_ms_per_step);
+    if ra.is_empty() || ra.len() != rb.len() {
+        return a.ms_per_step / b.ms_per_step;
+    }
+    let ratios: Vec<f64> = ra.iter().zip(rb).map(|(x, y)| x / y).collect();
+    median(&ratios)
 }
 
 /// Times every case, [`Timing::rounds`] times round after round (each round every case once,
@@ -617,6 +635,7 @@ mod tests {
             rounds: 1,
             steps_per_sample,
             sample_ms_per_step: samples.to_vec(),
+            round_ms_per_step: vec![ms],
             finite: true,
             strategy: Some("stencil"),
             guarded: false,
@@ -642,6 +661,7 @@ mod tests {
         assert_eq!((m.ms_per_step, m.median_ms_per_step, m.min_ms_per_step), (1.1, 1.1, 0.9));
         assert_eq!((m.samples, m.rounds, m.steps_per_sample), (7, 3, 32));
         assert_eq!(m.sample_ms_per_step, [1.0, 1.1, 5.0, 0.9, 1.2, 1.3, 1.05]);
+        assert_eq!(m.round_ms_per_step, [1.1, 1.2, 1.05]);
         assert_eq!(m.ms_per_frame, 16.0 * 1.1);
         assert_eq!(m.spring_updates_per_s, 5826.0 / (1.1 * 1e-3));
         assert_eq!(m.stage_ms_per_step.unwrap().gather, 0.2, "each stage's median over the rounds");
@@ -657,6 +677,26 @@ mod tests {
         let other = CaseResult { threads: 1, ..rounds[1].clone() };
         assert!(CaseResult::merge_rounds(&[rounds[0].clone(), other]).is_none());
         assert!(CaseResult::merge_rounds(&[]).is_none());
+    }
+
+    #[test]
+    fn paired_ratios_are_the_median_of_each_rounds_ratio() {
+        let with_rounds = |rounds: &[f64]| CaseResult {
+            round_ms_per_step: rounds.to_vec(),
+            ms_per_step: median(rounds),
+            ..result_with(rounds, 16, None)
+        };
+        // Round 2 ran while the host slowed both cases: its ratio is still 1.25. The ratios
+        // 1.25, 1.25, 1.3 have the median 1.25; the medians' ratio would be 1.3 / 1.0.
+        let learnt = with_rounds(&[1.25, 2.5, 1.3]);
+        let reference = with_rounds(&[1.0, 2.0, 1.0]);
+        assert_eq!(paired_ratio(&learnt, &reference), 1.25);
+        assert_eq!(learnt.ms_per_step / reference.ms_per_step, 1.3);
+        // A single round, or rounds that do not pair, give the ratio of the medians.
+        let one = with_rounds(&[1.5]);
+        assert_eq!(paired_ratio(&one, &reference), 1.5 / 1.0);
+        let unpaired = CaseResult { round_ms_per_step: vec![], ..learnt.clone() };
+        assert_eq!(paired_ratio(&unpaired, &reference), learnt.ms_per_step / reference.ms_per_step);
     }
 
     #[test]
