@@ -456,10 +456,12 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
             let dxx = dt * v0x + scale * sx[c] + dt2 * ax;
             let dxy = dt * v0y + scale * sy[c] + dt2 * ay;
             let dxz = dt * v0z + scale * sz[c] + dt2 * az;
+            let moved = DVec3::new(x0[c] + dxx, y0[c] + dxy, z0[c] + dxz);
+            let kicked = DVec3::new(v0x + dvx, v0y + dvy, v0z + dvz);
             let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(v0x, v0y, v0z));
             let pinned = inv == 0.0;
-            next_x[c] = if pinned { old_x } else { DVec3::new(x0[c] + dxx, y0[c] + dxy, z0[c] + dxz) };
-            next_v[c] = if pinned { old_v } else { DVec3::new(v0x + dvx, v0y + dvy, v0z + dvz) };
+            next_x[c] = if pinned { old_x } else { moved };
+            next_v[c] = if pinned { old_v } else { kicked };
         }
     }
 }
