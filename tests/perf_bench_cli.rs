@@ -154,3 +154,25 @@ fn rounds_gather_the_samples_of_every_round() {
     let text = String::from_utf8(table.stdout).unwrap();
     assert_eq!(text.lines().count(), 3, "a header and one row per case:\n{text}");
 }
+
+/// `--bandwidth` measures the bounds first: the memory copy, the divider and the caches.
+#[test]
+fn bandwidth_prints_the_bounds_before_the_cases() {
+    let out = quick_warp_cloth_32("1", &["--json", "--bandwidth"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let bounds: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert!(bounds["memory_copy_bytes_per_s"].as_f64().is_some_and(|b| b > 0.0), "{bounds}");
+    assert!(bounds["sqrt_div_ns_per_spring"].as_f64().is_some_and(|ns| ns > 0.0), "{bounds}");
+    let caches = bounds["cache"].as_array().unwrap_or_else(|| panic!("no cache bandwidths: {bounds}"));
+    let sizes: Vec<u64> = caches.iter().map(|c| c["buffer_bytes"].as_u64().unwrap()).collect();
+    assert_eq!(sizes, [16 << 10, 64 << 10, 128 << 10, 256 << 10]);
+    for c in caches {
+        for key in ["read_bytes_per_s", "write_bytes_per_s"] {
+            assert!(c[key].as_f64().is_some_and(|b| b > 0.0 && b.is_finite()), "{key} in {c}");
+        }
+    }
+    assert_eq!(text.lines().count(), 3, "the bounds, then one object per case:\n{text}");
+    let table = String::from_utf8(quick_warp_cloth_32("1", &["--bandwidth"]).stdout).unwrap();
+    assert!(table.lines().nth(2).is_some_and(|l| l.starts_with("cache bandwidth (read / write")), "{table}");
+}

@@ -40,8 +40,9 @@ pub struct Args {
     /// One JSON object per case instead of a table.
     #[arg(long)]
     json: bool,
-    /// Also measure the bounds of a step: the memory bandwidth (a large copy) and the divider
-    /// (a square root and a division per spring), and print them.
+    /// Also measure the bounds of a step: the memory bandwidth (a large copy), the divider (a
+    /// square root and a division per spring) and the caches' read and write bandwidth (buffers
+    /// of 16 to 256 KiB, the sizes of the spring rings), and print them.
     #[arg(long)]
     bandwidth: bool,
     /// Check every step's state as `simulate` does (non-finite values, speed, stretch), with
@@ -54,6 +55,11 @@ pub struct Args {
     #[arg(long)]
     stages: bool,
 }
+
+/// Buffers of `--bandwidth`'s cache measurement, KiB: inside the L1 cache, and the sizes of the
+/// stencil's spring rings at 128 wide (62 KiB for the reference, 124 for the superposed and 249
+/// for the averaged assembly), which sit in the L2.
+const CACHE_BUFFERS_KIB: [usize; 4] = [16, 64, 128, 256];
 
 fn parse_threads(list: &[String]) -> anyhow::Result<Vec<usize>> {
     let all = bench::all_threads();
@@ -105,13 +111,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.bandwidth {
         let bw = bench::copy_bandwidth(256 << 20, 5);
         let divider = bench::sqrt_div_seconds(9);
+        let caches: Vec<(usize, (f64, f64))> =
+            CACHE_BUFFERS_KIB.iter().map(|&kib| (kib, bench::cache_bandwidth(kib << 10, 3))).collect();
         if args.json {
+            let cache_json: Vec<_> = caches
+                .iter()
+                .map(|(kib, (read, write))| {
+                    serde_json::json!({"buffer_bytes": kib << 10, "read_bytes_per_s": read, "write_bytes_per_s": write})
+                })
+                .collect();
             println!(
                 "{}",
                 serde_json::json!({
                     "memory_copy_bytes_per_s": bw,
                     "buffer_bytes": 256u64 << 20,
                     "sqrt_div_ns_per_spring": divider * 1e9,
+                    "cache": cache_json,
                 })
             );
         } else {
@@ -120,6 +135,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "divider bound (one square root and one division per spring, one thread): {:.2} ns/spring",
                 divider * 1e9
             );
+            let cells: Vec<String> = caches
+                .iter()
+                .map(|(kib, (read, write))| format!("{kib} KiB {:.0} / {:.0}", read * 1e-9, write * 1e-9))
+                .collect();
+            println!("cache bandwidth (read / write, GB/s, one thread): {}", cells.join(", "));
         }
     }
     if !args.json {

@@ -519,6 +519,65 @@ pub fn copy_bandwidth(bytes: usize, repeats: usize) -> f64 {
     2.0 * (n * 8) as f64 / best
 }
 
+/// Bandwidth of the caches: bytes per second read (a sum over a buffer of `bytes`) and
+/// written (the buffer filled), best of `repeats` passes of about 64 MiB each, on the current
+/// thread, with the widest vectors the stencil's stages use (AVX-512F where the CPU has it).
+/// A buffer the size of a stencil's spring ring (tens to hundreds of KiB) measures what its
+/// spring stage's stores and its gather's loads can reach.
+#[must_use]
+pub fn cache_bandwidth(bytes: usize, repeats: usize) -> (f64, f64) {
+    let n = (bytes / 8).next_multiple_of(CACHE_LANES).max(CACHE_LANES);
+    let mut buf: Vec<f64> = (0..n).map(|i| i as f64).collect();
+    let passes = ((64 << 20) / (n * 8)).max(1);
+    let (mut read, mut write) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..repeats.max(1) {
+        let (r, w) = cache_passes_dispatch(&mut buf, passes);
+        (read, write) = (read.min(r), write.min(w));
+    }
+    let moved = (passes * n * 8) as f64;
+    (moved / read, moved / write)
+}
+
+/// Independent partial sums of [`cache_bandwidth`]'s read pass, so that the loads, not the
+/// additions' latency, bound it.
+const CACHE_LANES: usize = 32;
+
+/// [`cache_passes`] in the AVX-512F build where the CPU has it, as the stencil's stages run.
+fn cache_passes_dispatch(buf: &mut [f64], passes: usize) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        #[target_feature(enable = "avx2,avx512f")]
+        unsafe fn wide(buf: &mut [f64], passes: usize) -> (f64, f64) {
+            cache_passes(buf, passes)
+        }
+        // SAFETY: the CPU has AVX-512F (checked above) and AVX2 (which AVX-512F implies here).
+        return unsafe { wide(buf, passes) };
+    }
+    cache_passes(buf, passes)
+}
+
+/// Seconds to read `buf` `passes` times, and to write it as often.
+#[inline(always)]
+fn cache_passes(buf: &mut [f64], passes: usize) -> (f64, f64) {
+    let t = Instant::now();
+    let mut acc = [0.0f64; CACHE_LANES];
+    for _ in 0..passes {
+        for chunk in std::hint::black_box(&*buf).chunks_exact(CACHE_LANES) {
+            for (a, x) in acc.iter_mut().zip(chunk) {
+                *a += x;
+            }
+        }
+    }
+    std::hint::black_box(acc);
+    let read = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for pass in 0..passes {
+        buf.fill(std::hint::black_box(pass as f64));
+        std::hint::black_box(&mut *buf);
+    }
+    (read, t.elapsed().as_secs_f64())
+}
+
 /// The divider bound of a spring: seconds per `1/√x` evaluated as one square root and one
 /// division (what [`crate::forces::spring_force`] does per spring, and what the divider
 /// serialises), best of `repeats` passes over 8192 values on the current thread. Every other
@@ -554,6 +613,12 @@ mod tests {
     }
 
     use super::*;
+
+    #[test]
+    fn cache_bandwidth_is_positive_and_finite() {
+        let (read, write) = cache_bandwidth(32 << 10, 1);
+        assert!(read.is_finite() && read > 0.0 && write.is_finite() && write > 0.0, "{read} {write}");
+    }
 
     #[test]
     fn median_of_odd_and_even_counts() {
