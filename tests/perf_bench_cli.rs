@@ -129,10 +129,13 @@ fn the_table_gives_each_method_its_ratio_to_the_reference() {
     let (reference, learnt) = (lines.next().unwrap(), lines.next().unwrap());
     assert!(reference.contains("msm-semi-implicit") && ratios(reference) == [1.0, 1.0], "{text}");
     assert!(learnt.contains("learnt-superposed") && ratios(learnt).iter().all(|&r| r > 0.0), "{text}");
-    // `min vs` is the ratio of the two fastest samples, as the table prints them.
+    // `min vs` is the ratio of the two fastest samples, as the table prints them: to the
+    // rounding of the printed minima (±0.00005 each) and of the ratio (±0.005).
     let min = |line: &str| line.split_whitespace().nth(7).unwrap().parse::<f64>().unwrap();
-    let expected = min(learnt) / min(reference);
-    assert!((ratios(learnt)[1] - expected).abs() <= 0.005 + 0.001 * expected, "{text}");
+    let (lo, hi) = (min(learnt), min(reference));
+    let expected = lo / hi;
+    let tolerance = 0.005 + expected * (0.00005 / lo + 0.00005 / hi) + 1e-9;
+    assert!((ratios(learnt)[1] - expected).abs() <= tolerance, "{text}");
 }
 
 /// `--rounds N`: every case runs N times, round after round, and its line gathers the samples
