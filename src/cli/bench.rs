@@ -26,9 +26,11 @@ pub struct Args {
     #[arg(long)]
     samples: Option<usize>,
     /// Rounds over all the cases (default 1). With N > 1 every case runs once per round, round
-    /// after round, and its result gathers the samples of all its rounds (`rounds` in
-    /// --json): a host whose load changes from minute to minute then disturbs one round of a
-    /// case, not all its samples. The table comes at the end, with a progress bar meanwhile.
+    /// after round, and its result gathers the samples of all its rounds (`rounds` and
+    /// `round_ms_per_step` in --json), and `speedup` and `vs msm` are the median over the
+    /// rounds of each round's ratio: a host whose load changes from minute to minute then
+    /// disturbs one round of a case, not all its samples. The table comes at the end, with a
+    /// progress bar meanwhile.
     #[arg(long)]
     rounds: Option<usize>,
     /// Shortest sample, ms (default 50, 5 with --quick).
