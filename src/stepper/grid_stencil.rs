@@ -310,6 +310,15 @@ pub trait RowMethod: Sync {
 
     /// Vector terms each spring writes (each one three rows, x, y and z).
     const CHANNELS: usize;
+    /// Whether a spring writes each vector term as a scalar and the spring's direction once,
+    /// `[s₀, s₁, …, u_x, u_y, u_z]` ([`RowMethod::CHANNELS`] scalars, then `u`), instead of
+    /// every `s_k u` per axis: the gather then forms `s_k · u` itself (the same product, so the
+    /// same bits), and the spring stage stores `CHANNELS + 3` rows instead of `3 · CHANNELS`.
+    /// Every term of such a method must be a scalar times the spring's `u`.
+    const SCALED_TERMS: bool = false;
+    /// Rows a spring writes per direction: `CHANNELS + 3` with [`RowMethod::SCALED_TERMS`],
+    /// `3 · CHANNELS` without.
+    const TERM_ROWS: usize = if Self::SCALED_TERMS { Self::CHANNELS + 3 } else { 3 * Self::CHANNELS };
     /// The first channel a spring's end sums (with a minus sign); a particle at the spring's
     /// start sums channels `0..SUMS` (with a plus sign). 0 when the end's terms are the
     /// negated start's.
@@ -326,7 +335,8 @@ pub trait RowMethod: Sync {
     fn adjust_row(&self, _system: &System, _dt: f64, _first: usize, _n: usize, _row: &mut StateRow) {}
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
-    /// `channels() × 3` rows, channel-major then axis, each as long as `a`; with `longest`,
+    /// [`RowMethod::TERM_ROWS`] rows (channel-major then axis, or the scalars and then `u` with
+    /// [`RowMethod::SCALED_TERMS`]), each as long as `a`; with `longest`,
     /// also the largest `|x_a − x_b|²` (both through [`spring_terms`]).
     #[allow(clippy::too_many_arguments)]
     fn spring_row(
@@ -479,13 +489,14 @@ pub const MAX_CHANNELS: usize = 4;
 #[derive(Debug, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
-    /// `[slot][direction][channel][axis][LINE + column]`, padded with zeros (see [`padded`]).
+    /// `[slot][direction][term row][LINE + column]`, padded with zeros (see [`padded`]).
     springs: Vec<f64>,
     /// `[sum][axis][column]`.
     sums: Vec<Vec<f64>>,
     /// A row of zeros: the spring row of an entry that lies outside the grid.
     zeros: Vec<f64>,
-    channels: usize,
+    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`]).
+    term_rows: usize,
     width: usize,
     /// Whether the next state is written through `out_x`, `out_v` and streamed to memory.
     stream: bool,
@@ -511,11 +522,12 @@ pub struct BlockScratch {
 #[derive(Debug)]
 struct WholeBlock {
     rows: usize,
-    channels: usize,
+    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`]).
+    term_rows: usize,
     /// The state of rows `halo..` (up to `rows + 2 · MAX_ROW_OFFSET` of them): particle
     /// `(r, c)` at column `(r − halo)·w + c`.
     state: StateRow,
-    /// `[direction][channel][axis]` planes of `plane` values, from the buffer's first cache
+    /// `[direction][term row]` planes of `plane` values, from the buffer's first cache
     /// line: `front` zeros (the two rows above the grid, for the first block), then the spring
     /// rows from `halo` on, like the state.
     springs: Vec<f64>,
@@ -531,24 +543,24 @@ impl WholeBlock {
     /// The scratch for blocks of `rows` rows, where a block is stepped whole: it fits
     /// [`WHOLE_BLOCK_MAX_BYTES`], and its rows are short ([`WHOLE_BLOCK_SHORT_ROW`]) or their
     /// ring would not fit in the L1 cache.
-    fn for_block(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Option<Self> {
+    fn for_block(stencil: &GridStencil, term_rows: usize, sums: usize, rows: usize) -> Option<Self> {
         let w = stencil.width;
-        let shape = WholeShape::of(stencil, channels, rows);
+        let shape = WholeShape::of(stencil, term_rows, rows);
         let values = shape.springs + 6 * shape.state + (sums * 3 + 1) * rows * w;
         let ring = RING * shape.planes * padded(w);
         let size = std::mem::size_of::<f64>();
         let fits = values * size <= WHOLE_BLOCK_MAX_BYTES;
         (fits && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES))
-            .then(|| WholeBlock::new(stencil, channels, sums, rows))
+            .then(|| WholeBlock::new(stencil, term_rows, sums, rows))
     }
 
     /// The scratch for blocks of `rows` rows, whatever its size.
-    fn new(stencil: &GridStencil, channels: usize, sums: usize, rows: usize) -> Self {
+    fn new(stencil: &GridStencil, term_rows: usize, sums: usize, rows: usize) -> Self {
         let w = stencil.width;
-        let shape = WholeShape::of(stencil, channels, rows);
+        let shape = WholeShape::of(stencil, term_rows, rows);
         WholeBlock {
             rows,
-            channels,
+            term_rows,
             state: StateRow::new(shape.state),
             springs: vec![0.0; shape.springs],
             plane: shape.plane,
@@ -558,10 +570,10 @@ impl WholeBlock {
         }
     }
 
-    /// Offset in `springs` of the plane of `direction`, `channel`, `axis`.
-    fn plane_at(&self, direction: usize, channel: usize, axis: usize) -> usize {
+    /// Offset in `springs` of the plane of `direction`'s term row `row`.
+    fn plane_at(&self, direction: usize, row: usize) -> usize {
         let aligned = self.springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
-        aligned + ((direction * self.channels + channel) * 3 + axis) * self.plane
+        aligned + (direction * self.term_rows + row) * self.plane
     }
 }
 
@@ -577,11 +589,11 @@ struct WholeShape {
 }
 
 impl WholeShape {
-    fn of(stencil: &GridStencil, channels: usize, rows: usize) -> Self {
+    fn of(stencil: &GridStencil, term_rows: usize, rows: usize) -> Self {
         let w = stencil.width;
         let front = (MAX_ROW_OFFSET * w + LINE).next_multiple_of(LINE);
         let plane = (front + (rows + MAX_ROW_OFFSET) * w + LINE).next_multiple_of(LINE);
-        let planes = stencil.directions.len() * channels * 3;
+        let planes = stencil.directions.len() * term_rows;
         WholeShape { front, plane, planes, springs: planes * plane + LINE, state: (rows + 2 * MAX_ROW_OFFSET) * w }
     }
 }
@@ -591,7 +603,7 @@ impl Clone for WholeBlock {
     fn clone(&self) -> Self {
         WholeBlock {
             rows: self.rows,
-            channels: self.channels,
+            term_rows: self.term_rows,
             state: StateRow::new(self.state.x[0].len()),
             springs: vec![0.0; self.springs.len()],
             plane: self.plane,
@@ -610,7 +622,7 @@ impl Clone for BlockScratch {
             springs: vec![0.0; self.springs.len()],
             sums: vec![vec![0.0; w]; self.sums.len()],
             zeros: vec![0.0; w],
-            channels: self.channels,
+            term_rows: self.term_rows,
             width: w,
             stream: self.stream,
             timing: self.timing,
@@ -625,21 +637,21 @@ impl Clone for BlockScratch {
 
 impl BlockScratch {
     /// The scratch of a block of `rows` rows.
-    fn new(stencil: &GridStencil, channels: usize, sums: usize, unchanged_rows: bool, rows: usize) -> Self {
+    fn new(stencil: &GridStencil, term_rows: usize, sums: usize, unchanged_rows: bool, rows: usize) -> Self {
         let w = stencil.width;
         let state_bytes = 2 * stencil.width * stencil.height * std::mem::size_of::<[DVec3; 2]>();
         let stream = state_bytes >= STREAM_MIN_BYTES;
         BlockScratch {
-            whole: if stream { None } else { WholeBlock::for_block(stencil, channels, sums, rows) },
+            whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, rows) },
             stream,
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
             // One cache line of slack, so that every row can start on a line (see `ring_offset`).
-            springs: vec![0.0; RING * stencil.directions.len() * channels * 3 * padded(w) + LINE],
+            springs: vec![0.0; RING * stencil.directions.len() * term_rows * padded(w) + LINE],
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
-            channels,
+            term_rows,
             width: w,
             timing: false,
             stage_ns: [0; STAGES],
@@ -649,22 +661,22 @@ impl BlockScratch {
 
     /// Offset of a padded spring row.
     fn at(&self, stencil: &GridStencil, slot: usize, direction: usize, row: usize) -> usize {
-        ring_offset(&self.springs, stencil, self.channels, slot, direction, row)
+        ring_offset(&self.springs, stencil, self.term_rows, slot, direction, row)
     }
 }
 
-/// Offset in the spring ring `springs` of the padded row `row` (channel-major, then axis) of
-/// `direction` in `slot`: the first cache line of the buffer, then whole rows.
+/// Offset in the spring ring `springs` of the padded term row `row` of `direction` in `slot`
+/// (of `term_rows` a direction): the first cache line of the buffer, then whole rows.
 fn ring_offset(
     springs: &[f64],
     stencil: &GridStencil,
-    channels: usize,
+    term_rows: usize,
     slot: usize,
     direction: usize,
     row: usize,
 ) -> usize {
     let aligned = springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
-    aligned + ((slot * stencil.directions.len() + direction) * channels * 3 + row) * padded(stencil.width)
+    aligned + ((slot * stencil.directions.len() + direction) * term_rows + row) * padded(stencil.width)
 }
 
 /// Length of a padded spring row: a front pad of [`LINE`] zeros, the row, at least
@@ -759,11 +771,12 @@ impl StencilRunner {
     /// for the current rayon pool.
     #[must_use]
     pub fn new<K: RowMethod>(system: &System, stencil: GridStencil) -> Self {
-        let (channels, sums) = (K::CHANNELS, K::SUMS);
-        assert!(channels <= MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
+        let (term_rows, sums) = (K::TERM_ROWS, K::SUMS);
+        assert!(K::CHANNELS <= MAX_CHANNELS && term_rows <= 3 * MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
+        assert!(!K::SCALED_TERMS || K::SUMS == 2, "scaled terms are gathered into two sums");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
         StencilRunner {
-            blocks: vec![BlockScratch::new(&stencil, channels, sums, !K::RING_HOLDS_STATE, rows); count],
+            blocks: vec![BlockScratch::new(&stencil, term_rows, sums, !K::RING_HOLDS_STATE, rows); count],
             block_rows: rows,
             springs: system.springs.len(),
             next_position: vec![DVec3::ZERO; system.len()],
@@ -787,8 +800,8 @@ impl StencilRunner {
     pub(crate) fn set_whole_blocks(&mut self, on: bool) {
         let (stencil, rows) = (&self.stencil, self.block_rows);
         for block in &mut self.blocks {
-            let (channels, sums) = (block.channels, block.sums.len() / 3);
-            block.whole = on.then(|| WholeBlock::new(stencil, channels, sums, rows));
+            let (term_rows, sums) = (block.term_rows, block.sums.len() / 3);
+            block.whole = on.then(|| WholeBlock::new(stencil, term_rows, sums, rows));
         }
     }
 
@@ -1215,7 +1228,7 @@ fn step_block<K: RowMethod>(
         within &= wide.spring_rows(stencil, method, r, scratch, stretch2, wide.0);
         clock.lap(SPRINGS);
         if r >= first_row {
-            wide.gather_row::<K>(stencil, r, scratch);
+            wide.gather_row::<K>(stencil, r, scratch, wide.0);
             clock.lap(GATHER);
             let row = (r - first_row) * w;
             let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
@@ -1286,7 +1299,7 @@ fn step_whole_block<K: RowMethod>(
     clock.lap(LOAD);
     wide.spring_block(stencil, method, halo..end_row, whole, wide.0);
     clock.lap(SPRINGS);
-    wide.gather_block::<K>(stencil, halo, first_row..end_row, whole);
+    wide.gather_block::<K>(stencil, halo, first_row..end_row, whole, wide.0);
     clock.lap(GATHER);
     let own = whole.state.columns((first_row - halo) * w..(end_row - halo) * w);
     wide.update_row(method, system, dt, first_row * w, own, &whole.sums, next_x, next_v);
@@ -1327,10 +1340,10 @@ fn spring_block<K: RowMethod>(
     wide: bool,
 ) {
     let (w, h) = (stencil.width, stencil.height);
-    let (front, plane, planes) = (whole.front, whole.plane, whole.channels * 3);
+    let (front, plane, planes) = (whole.front, whole.plane, whole.term_rows);
     for (d, dir) in stencil.directions.iter().enumerate() {
         let cols = dir.columns(w);
-        let start = whole.plane_at(d, 0, 0);
+        let start = whole.plane_at(d, 0);
         let region = &mut whole.springs[start..start + planes * plane];
         // Rows `rows.start..fit` have springs on `dir`; the rest leave the grid.
         let fit = rows.end.min(h.saturating_sub(dir.dr)).max(rows.start);
@@ -1373,10 +1386,44 @@ fn spring_block<K: RowMethod>(
 /// [`gather_row`] makes them, each entry one long row over all of them. An entry's spring
 /// rows above the grid are the zeros in front of each plane.
 #[inline(always)]
-fn gather_block<K: RowMethod>(stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock) {
+fn gather_block<K: RowMethod>(
+    stencil: &GridStencil,
+    halo: usize,
+    own: Range<usize>,
+    whole: &mut WholeBlock,
+    wide: bool,
+) {
     let w = stencil.width;
     let n = own.len() * w;
     let end_channel = K::END_CHANNEL;
+    if K::SCALED_TERMS && !stencil.order.is_empty() {
+        let mut taken: Vec<Vec<f64>> = std::mem::take(&mut whole.sums);
+        {
+            let mut sums: [&mut [f64]; 6] = scratch_sums(&mut taken, n);
+            for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
+                let zeros = &whole.zeros[..n];
+                let mut rows: [[&[f64]; 5]; GATHER_GROUP] = [[zeros; 5]; GATHER_GROUP];
+                let mut signs = [1.0; GATHER_GROUP];
+                for (k, e) in group.iter().enumerate() {
+                    let dir = stencil.directions[e.direction];
+                    let (dr, dc, first) = if e.end { (dir.dr, dir.dc, end_channel) } else { (0, 0, 0) };
+                    // As in the unscaled gather below: row `own.start − dr`, shifted by `−dc`.
+                    let at = |term_row: usize| {
+                        let at = (whole.plane_at(e.direction, term_row) + whole.front + (own.start - halo) * w)
+                            .wrapping_sub(dr * w)
+                            .wrapping_add_signed(-dc);
+                        &whole.springs[at..][..n]
+                    };
+                    let channels = K::CHANNELS;
+                    rows[k] = [at(first), at(first + 1), at(channels), at(channels + 1), at(channels + 2)];
+                    signs[k] = if e.end { -1.0 } else { 1.0 };
+                }
+                sum_scaled_entries(&mut sums, &rows, &signs, g == 0, wide);
+            }
+        }
+        whole.sums = taken;
+        return;
+    }
     for k_sum in 0..whole.sums.len() {
         let (term, axis) = (k_sum / 3, k_sum % 3);
         let mut sum = std::mem::take(&mut whole.sums[k_sum]);
@@ -1391,7 +1438,7 @@ fn gather_block<K: RowMethod>(stencil: &GridStencil, halo: usize, own: Range<usi
                 let (dr, dc, channel) = if e.end { (dir.dr, dir.dc, end_channel + term) } else { (0, 0, term) };
                 // Row `own.start − dr`, shifted by `−dc`: at least two rows and two columns
                 // into the front zeros (the first block's rows above the grid).
-                let at = (whole.plane_at(e.direction, channel, axis) + whole.front + (own.start - halo) * w)
+                let at = (whole.plane_at(e.direction, channel * 3 + axis) + whole.front + (own.start - halo) * w)
                     .wrapping_sub(dr * w)
                     .wrapping_add_signed(-dc);
                 t[k] = &whole.springs[at..][..n];
@@ -1506,10 +1553,10 @@ macro_rules! stage {
 
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
-stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch));
+stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool));
 stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, first: usize, n: usize, block: &mut StateRow));
 stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, whole: &mut WholeBlock, wide: bool));
-stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock));
+stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock, wide: bool));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, first: usize, state: Columns<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
@@ -1672,7 +1719,7 @@ fn spring_rows<K: RowMethod>(
     let mut within = true;
     let (w, h) = (stencil.width, stencil.height);
     let slot = r % RING;
-    let rows = scratch.channels * 3;
+    let rows = scratch.term_rows;
     for (d, dir) in stencil.directions.iter().enumerate() {
         let cols = dir.columns(w);
         let n = cols.len();
@@ -1734,10 +1781,35 @@ fn spring_row<K: RowMethod>(
 /// `−1·t` is `−t` and `s + (−t)` is `s − t`); an entry whose spring row lies above the grid is a
 /// zero row.
 #[inline(always)]
-fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch) {
+fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool) {
     let w = stencil.width;
     const ZERO_ROW: usize = usize::MAX;
     let end_channel = K::END_CHANNEL;
+    if K::SCALED_TERMS && !stencil.order.is_empty() {
+        let mut sums: [&mut [f64]; 6] = scratch_sums(&mut scratch.sums, w);
+        for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
+            // Per entry: its two scalar rows, then the three rows of `u` (zeros above the grid).
+            let zeros = &scratch.zeros[..w];
+            let mut rows: [[&[f64]; 5]; GATHER_GROUP] = [[zeros; 5]; GATHER_GROUP];
+            let mut signs = [1.0; GATHER_GROUP];
+            for (k, e) in group.iter().enumerate() {
+                let dir = stencil.directions[e.direction];
+                let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
+                if let Some(row) = row {
+                    let first = if e.end { end_channel } else { 0 };
+                    let at0 = ring_offset(&scratch.springs, stencil, scratch.term_rows, row % RING, e.direction, 0);
+                    let at = |term_row: usize| {
+                        &scratch.springs[at0 + term_row * padded(w) + (LINE as isize + shift) as usize..][..w]
+                    };
+                    let channels = K::CHANNELS;
+                    rows[k] = [at(first), at(first + 1), at(channels), at(channels + 1), at(channels + 2)];
+                    signs[k] = if e.end { -1.0 } else { 1.0 };
+                }
+            }
+            sum_scaled_entries(&mut sums, &rows, &signs, g == 0, wide);
+        }
+        return;
+    }
     for (k_sum, sum) in scratch.sums.iter_mut().enumerate() {
         let sum = &mut sum[..w];
         if stencil.order.is_empty() {
@@ -1755,7 +1827,7 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
                     let at = ring_offset(
                         &scratch.springs,
                         stencil,
-                        scratch.channels,
+                        scratch.term_rows,
                         row % RING,
                         e.direction,
                         channel * 3 + axis,
@@ -1768,6 +1840,116 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
             let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
             let t: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
             sum_entries(sum, &t, &signs, g == 0);
+        }
+    }
+}
+
+/// The six sum rows `[sum][axis]` of a method with two sums, each cut to `n` columns.
+#[inline(always)]
+fn scratch_sums(sums: &mut [Vec<f64>], n: usize) -> [&mut [f64]; 6] {
+    let [a, b, c, d, e, f] = sums else { unreachable!("two sums of three axes") };
+    [&mut a[..n], &mut b[..n], &mut c[..n], &mut d[..n], &mut e[..n], &mut f[..n]]
+}
+
+/// [`sum_entries`] for scaled terms ([`RowMethod::SCALED_TERMS`]): with `rows[k]` entry `k`'s
+/// `[s₀, s₁, u_x, u_y, u_z]` rows, sum row `3j + a` gets `± s_j · u_a` for each entry in order (from `+0` for the `first` group), the
+/// product the spring stage of an unscaled method would have stored. With `wide`, the sign
+/// patterns of the built-in cloths run the AVX-512F kernel (`scaled_gather_avx512`).
+#[inline(always)]
+fn sum_scaled_entries(
+    sums: &mut [&mut [f64]; 6],
+    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    signs: &[f64; GATHER_GROUP],
+    first: bool,
+    wide: bool,
+) {
+    let negative = (0..GATHER_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
+    match (negative, first) {
+        (0b11_0011, true) => sum_scaled_group::<0b11_0011, true>(sums, rows, wide),
+        (0b11_0011, false) => sum_scaled_group::<0b11_0011, false>(sums, rows, wide),
+        (0b00_1100, true) => sum_scaled_group::<0b00_1100, true>(sums, rows, wide),
+        (0b00_1100, false) => sum_scaled_group::<0b00_1100, false>(sums, rows, wide),
+        (_, true) => sum_scaled_group_signed::<true>(sums, rows, signs),
+        (_, false) => sum_scaled_group_signed::<false>(sums, rows, signs),
+    }
+}
+
+/// [`sum_scaled_entries`] for one sign pattern: `−` where bit `k` of `NEGATIVE` is set. With
+/// `wide`, the whole chunks of columns run the AVX-512F kernel; the rest (all of them without
+/// it) run in chunks of [`CHUNK`] through fixed-size arrays, then one by one.
+#[inline(always)]
+fn sum_scaled_group<const NEGATIVE: u32, const FROM_ZERO: bool>(
+    sums: &mut [&mut [f64]; 6],
+    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    wide: bool,
+) {
+    let n = sums[0].len();
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if wide {
+        // SAFETY: `wide` only in the AVX-512F build of the stage, on a CPU with it (`Wide`).
+        done = unsafe { super::scaled_gather_avx512::scaled_group::<NEGATIVE, FROM_ZERO>(sums, rows) };
+    }
+    let _ = wide;
+    let whole = n - n % CHUNK;
+    for c in (done..whole).step_by(CHUNK) {
+        scaled_columns::<NEGATIVE, FROM_ZERO, CHUNK>(sums, rows, c);
+    }
+    for c in whole.max(done)..n {
+        scaled_columns::<NEGATIVE, FROM_ZERO, 1>(sums, rows, c);
+    }
+}
+
+/// Columns `c..c + L` of [`sum_scaled_group`].
+#[inline(always)]
+fn scaled_columns<const NEGATIVE: u32, const FROM_ZERO: bool, const L: usize>(
+    sums: &mut [&mut [f64]; 6],
+    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    c: usize,
+) {
+    let lanes = |row: &[f64]| -> [f64; L] { row[c..c + L].try_into().expect("L columns") };
+    let mut acc: [[f64; L]; 6] = if FROM_ZERO { [[0.0; L]; 6] } else { std::array::from_fn(|j| lanes(&sums[j][..])) };
+    for (k, entry) in rows.iter().enumerate() {
+        let [s0, s1, ux, uy, uz] = entry.map(lanes);
+        let (scalars, axes) = ([s0, s1], [ux, uy, uz]);
+        let negative = NEGATIVE >> k & 1 == 1;
+        for j in 0..2 {
+            for a in 0..3 {
+                for l in 0..L {
+                    let term = scalars[j][l] * axes[a][l];
+                    if negative {
+                        acc[3 * j + a][l] -= term;
+                    } else {
+                        acc[3 * j + a][l] += term;
+                    }
+                }
+            }
+        }
+    }
+    for (sum, values) in sums.iter_mut().zip(acc) {
+        sum[c..c + L].copy_from_slice(&values);
+    }
+}
+
+/// [`sum_scaled_entries`] for any sign pattern: `+ σ_k · (s · u)`.
+#[inline(always)]
+fn sum_scaled_group_signed<const FROM_ZERO: bool>(
+    sums: &mut [&mut [f64]; 6],
+    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    signs: &[f64; GATHER_GROUP],
+) {
+    let n = sums[0].len();
+    for c in 0..n {
+        let mut acc: [f64; 6] = if FROM_ZERO { [0.0; 6] } else { std::array::from_fn(|j| sums[j][c]) };
+        for (entry, sign) in rows.iter().zip(signs) {
+            for j in 0..2 {
+                for a in 0..3 {
+                    acc[3 * j + a] += sign * (entry[j][c] * entry[2 + a][c]);
+                }
+            }
+        }
+        for (sum, value) in sums.iter_mut().zip(acc) {
+            sum[c] = value;
         }
     }
 }
@@ -1913,7 +2095,7 @@ pub(crate) fn assert_avx512_spring_rows_match<K: RowMethod>(method: &K, directio
                 a.x[1][n / 2 + 1] = value;
             }
             for direction in 0..directions {
-                let rows = K::CHANNELS * 3;
+                let rows = K::TERM_ROWS;
                 let (mut generic, mut wide) = (vec![vec![0.0; n]; rows], vec![vec![0.0; n]; rows]);
                 let (mut longest_generic, mut longest_wide) = (-1.0, -1.0);
                 let mut out: Vec<&mut [f64]> = generic.iter_mut().map(|r| &mut r[..]).collect();
@@ -2116,7 +2298,7 @@ mod tests {
             pool.install(|| {
                 let stencil = GridStencil::detect(&sys).unwrap();
                 if wide_ring {
-                    // Four channels: the averaged assembly's ring.
+                    // Four unscaled channels: twelve rows a spring, the largest ring.
                     StencilRunner::new::<FourChannels>(&sys, stencil).whole_blocks()
                 } else {
                     StencilRunner::new::<SpringForceRows>(&sys, stencil).whole_blocks()

@@ -408,6 +408,9 @@ pub(crate) fn apply(ps: &mut crate::system::Particles, dx: &[DVec3], dv: &[DVec3
 /// runs as a row is loaded; each spring writes four terms, the start's
 /// `σ⁻¹ predict(e, σ v_i·u) u` pair and the end's pair seen from the end (`u → −u`), negated
 /// so that the engine's `−` gives the end's own terms; the update averages and applies them.
+/// The terms are scaled ([`RowMethod::SCALED_TERMS`]): a spring stores the four scalars
+/// `σ⁻¹ predict(…)` and `u` once, seven rows instead of twelve, and the gather forms each
+/// `σ⁻¹ predict(…) · u` (its spring stage was bound by the twelve rows' stores).
 struct AveragedRows<'a, M> {
     model: &'a M,
     /// The frame of each stencil direction.
@@ -421,6 +424,7 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     const RING_HOLDS_STATE: bool = false;
 
     const CHANNELS: usize = 4;
+    const SCALED_TERMS: bool = true;
     const END_CHANNEL: usize = 2;
     const SUMS: usize = 2;
 
@@ -470,11 +474,12 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
             let len = d.length();
             let u = d * (1.0 / len);
             let e = f.scale * (len - f.rest_length);
+            // The scalars of `(σ⁻¹Δ) u`, which the gather multiplies by `u`.
             let [de, dvel] = self.model.predict(e, f.scale * va.dot(u));
-            let (s, t) = ((f.unscale * de) * u, (f.unscale * dvel) * u);
+            let (s, t) = (f.unscale * de, f.unscale * dvel);
             let [de, dvel] = self.model.predict(e, -(f.scale * vb.dot(u)));
-            let (p, q) = ((f.unscale * de) * u, (f.unscale * dvel) * u);
-            [s.x, s.y, s.z, t.x, t.y, t.z, p.x, p.y, p.z, q.x, q.y, q.z]
+            let (p, q) = (f.unscale * de, f.unscale * dvel);
+            [s, t, p, q, u.x, u.y, u.z]
         });
     }
 
@@ -541,21 +546,22 @@ mod wide {
         pub frame: ClassFrame,
     }
 
-    impl WideTerm<12> for Averaged {
-        /// `u = d·(1/|d|)`, `e = σ(|d| − L)`; the start's `σ⁻¹ predict(e, σ v_a·u) u` pair,
-        /// then the end's `σ⁻¹ predict(e, −(σ v_b·u)) u` pair (the stencil's `spring_row`).
+    impl WideTerm<7> for Averaged {
+        /// `u = d·(1/|d|)`, `e = σ(|d| − L)`; the scalars of the start's
+        /// `σ⁻¹ predict(e, σ v_a·u)` pair, of the end's `σ⁻¹ predict(e, −(σ v_b·u))` pair,
+        /// then `u` (the stencil's `spring_row`).
         #[inline]
         #[target_feature(enable = "avx512f")]
-        unsafe fn terms(&self, g: Lengths, va: [V; 3], vb: [V; 3]) -> [V; 12] {
+        unsafe fn terms(&self, g: Lengths, va: [V; 3], vb: [V; 3]) -> [V; 7] {
             let ClassFrame { rest_length, scale: sigma, unscale } = self.frame;
             let u = scale(g.inv_len, g.d);
             let e = mul(splat(sigma), sub(g.len, splat(rest_length)));
             let (wa, wb) = (mul(splat(sigma), dot(va, u)), neg(mul(splat(sigma), dot(vb, u))));
-            let s = scale(mul(splat(unscale), predict(self.model[0], e, wa)), u);
-            let t = scale(mul(splat(unscale), predict(self.model[1], e, wa)), u);
-            let p = scale(mul(splat(unscale), predict(self.model[0], e, wb)), u);
-            let q = scale(mul(splat(unscale), predict(self.model[1], e, wb)), u);
-            [s[0], s[1], s[2], t[0], t[1], t[2], p[0], p[1], p[2], q[0], q[1], q[2]]
+            let s = mul(splat(unscale), predict(self.model[0], e, wa));
+            let t = mul(splat(unscale), predict(self.model[1], e, wa));
+            let p = mul(splat(unscale), predict(self.model[0], e, wb));
+            let q = mul(splat(unscale), predict(self.model[1], e, wb));
+            [s, t, p, q, u[0], u[1], u[2]]
         }
     }
 }

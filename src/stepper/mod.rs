@@ -23,6 +23,8 @@ mod learnt_averaged;
 pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
+#[cfg(target_arch = "x86_64")]
+mod scaled_gather_avx512;
 mod semi_implicit_euler;
 #[cfg(target_arch = "x86_64")]
 mod spring_rows_avx512;
