@@ -20,6 +20,9 @@
 //!    fit), [`RowMethod::spring_row`].
 //! 3. **Gather**: the sums of each particle of row `r` over its springs in the order of its
 //!    adjacency list: `+t` for a spring it starts, `−t` for one it ends (rows `r − 2 ..= r`).
+//!    A method with scaled terms ([`RowMethod::SCALED_TERMS`], the averaged assembly) stores
+//!    each term as a scalar and the spring's `u` once, and the gather forms `t = s · u`: the
+//!    product its spring stage would have stored, in fewer rows.
 //! 4. **Update** row `r` from its sums, into the next-state buffers, [`RowMethod::update_row`].
 //!
 //! A block that starts at row `r₀ > 0` first computes the springs of rows `r₀ − 2` and
