@@ -1403,10 +1403,10 @@ fn gather_block<K: RowMethod>(
         let mut taken: Vec<Vec<f64>> = std::mem::take(&mut whole.sums);
         {
             let mut sums: [&mut [f64]; 6] = scratch_sums(&mut taken, n);
-            for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
+            for (g, group) in stencil.order.chunks(SCALED_GROUP).enumerate() {
                 let zeros = &whole.zeros[..n];
-                let mut rows: [[&[f64]; 5]; GATHER_GROUP] = [[zeros; 5]; GATHER_GROUP];
-                let mut signs = [1.0; GATHER_GROUP];
+                let mut rows: [[&[f64]; 5]; SCALED_GROUP] = [[zeros; 5]; SCALED_GROUP];
+                let mut signs = [1.0; SCALED_GROUP];
                 for (k, e) in group.iter().enumerate() {
                     let dir = stencil.directions[e.direction];
                     let (dr, dc, first) = if e.end { (dir.dr, dir.dc, end_channel) } else { (0, 0, 0) };
@@ -1790,11 +1790,11 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
     let end_channel = K::END_CHANNEL;
     if K::SCALED_TERMS && !stencil.order.is_empty() {
         let mut sums: [&mut [f64]; 6] = scratch_sums(&mut scratch.sums, w);
-        for (g, group) in stencil.order.chunks(GATHER_GROUP).enumerate() {
+        for (g, group) in stencil.order.chunks(SCALED_GROUP).enumerate() {
             // Per entry: its two scalar rows, then the three rows of `u` (zeros above the grid).
             let zeros = &scratch.zeros[..w];
-            let mut rows: [[&[f64]; 5]; GATHER_GROUP] = [[zeros; 5]; GATHER_GROUP];
-            let mut signs = [1.0; GATHER_GROUP];
+            let mut rows: [[&[f64]; 5]; SCALED_GROUP] = [[zeros; 5]; SCALED_GROUP];
+            let mut signs = [1.0; SCALED_GROUP];
             for (k, e) in group.iter().enumerate() {
                 let dir = stencil.directions[e.direction];
                 let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
@@ -1861,17 +1861,16 @@ fn scratch_sums(sums: &mut [Vec<f64>], n: usize) -> [&mut [f64]; 6] {
 #[inline(always)]
 fn sum_scaled_entries(
     sums: &mut [&mut [f64]; 6],
-    rows: &[[&[f64]; 5]; GATHER_GROUP],
-    signs: &[f64; GATHER_GROUP],
+    rows: &[[&[f64]; 5]; SCALED_GROUP],
+    signs: &[f64; SCALED_GROUP],
     first: bool,
     wide: bool,
 ) {
-    let negative = (0..GATHER_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
+    let negative = (0..SCALED_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
     match (negative, first) {
-        (0b11_0011, true) => sum_scaled_group::<0b11_0011, true>(sums, rows, wide),
-        (0b11_0011, false) => sum_scaled_group::<0b11_0011, false>(sums, rows, wide),
-        (0b00_1100, true) => sum_scaled_group::<0b00_1100, true>(sums, rows, wide),
-        (0b00_1100, false) => sum_scaled_group::<0b00_1100, false>(sums, rows, wide),
+        // Structural, shear and bend springs (end, end, start, start each), and the first two.
+        (0b0011_0011_0011, true) => sum_scaled_group::<0b0011_0011_0011, true>(sums, rows, wide),
+        (0b0011_0011, true) => sum_scaled_group::<0b0011_0011, true>(sums, rows, wide),
         (_, true) => sum_scaled_group_signed::<true>(sums, rows, signs),
         (_, false) => sum_scaled_group_signed::<false>(sums, rows, signs),
     }
@@ -1883,7 +1882,7 @@ fn sum_scaled_entries(
 #[inline(always)]
 fn sum_scaled_group<const NEGATIVE: u32, const FROM_ZERO: bool>(
     sums: &mut [&mut [f64]; 6],
-    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    rows: &[[&[f64]; 5]; SCALED_GROUP],
     wide: bool,
 ) {
     let n = sums[0].len();
@@ -1907,7 +1906,7 @@ fn sum_scaled_group<const NEGATIVE: u32, const FROM_ZERO: bool>(
 #[inline(always)]
 fn scaled_columns<const NEGATIVE: u32, const FROM_ZERO: bool, const L: usize>(
     sums: &mut [&mut [f64]; 6],
-    rows: &[[&[f64]; 5]; GATHER_GROUP],
+    rows: &[[&[f64]; 5]; SCALED_GROUP],
     c: usize,
 ) {
     let lanes = |row: &[f64]| -> [f64; L] { row[c..c + L].try_into().expect("L columns") };
@@ -1938,8 +1937,8 @@ fn scaled_columns<const NEGATIVE: u32, const FROM_ZERO: bool, const L: usize>(
 #[inline(always)]
 fn sum_scaled_group_signed<const FROM_ZERO: bool>(
     sums: &mut [&mut [f64]; 6],
-    rows: &[[&[f64]; 5]; GATHER_GROUP],
-    signs: &[f64; GATHER_GROUP],
+    rows: &[[&[f64]; 5]; SCALED_GROUP],
+    signs: &[f64; SCALED_GROUP],
 ) {
     let n = sums[0].len();
     for c in 0..n {
@@ -2007,6 +2006,10 @@ fn sum_group_signed<const FROM_ZERO: bool>(sum: &mut [f64], t: &[&[f64]; GATHER_
 
 /// Entries summed per pass of [`gather_row`].
 const GATHER_GROUP: usize = 6;
+
+/// Entries summed per pass for scaled terms: every entry of the built-in cloths' order at once,
+/// so that a row's sums are set up and written once.
+pub(crate) const SCALED_GROUP: usize = 12;
 
 /// Checks that blocks stepped whole give the bits of blocks stepped row by row for `method`
 /// (whose per-direction data must cover six directions, and whose per-particle data, 2000

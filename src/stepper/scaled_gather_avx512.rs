@@ -1,6 +1,6 @@
 //! Stage 3 of the grid stencil for scaled terms ([`super::grid_stencil::RowMethod::SCALED_TERMS`])
 //! on a CPU with AVX-512F, written with intrinsics: six sums of a chunk of eight particles in
-//! registers, over a group of six entries, each `± s · u` from an entry's two scalar rows and
+//! registers, over a group of twelve entries, each `± s · u` from an entry's two scalar rows and
 //! the three rows of its spring's `u`.
 //!
 //! The compiler's vectoriser turned the same loop into scalar code, or kept the six sums in
@@ -12,8 +12,10 @@ use super::grid_stencil::CHUNK;
 use super::spring_rows_avx512::{add, mul, sub};
 use std::arch::x86_64::*;
 
-/// Entries of one group (the stencil gather's group).
-pub const ENTRIES: usize = 6;
+/// Entries of one group: the twelve of a built-in cloth's particle (structural, shear and
+/// bend springs, each from both ends).
+pub const ENTRIES: usize = super::grid_stencil::SCALED_GROUP;
+const _: () = assert!(ENTRIES == 12, "twelve entries written out below");
 
 /// The whole chunks of columns of `sums` (row `3j + a`, each `n` long): `± s_j · u_a` for each
 /// entry `k` in order, with `rows[k] = [s₀, s₁, u_x, u_y, u_z]`, `−` where bit `k` of `NEGATIVE` is set, from `+0` when
@@ -64,7 +66,7 @@ pub unsafe fn scaled_group<const NEGATIVE: u32, const FROM_ZERO: bool>(
                     }
                 )*};
             }
-            entries!(0 1 2 3 4 5);
+            entries!(0 1 2 3 4 5 6 7 8 9 10 11);
             for (j, value) in acc.into_iter().enumerate() {
                 _mm512_storeu_pd(out[j].add(c), value);
             }
