@@ -578,6 +578,24 @@ impl WholeBlock {
         let aligned = self.springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
         aligned + (direction * self.term_rows + row) * self.plane
     }
+
+    /// The `n` values an entry of the gather reads from `direction`'s term row `row`, on rows
+    /// `w` wide: from local row `local` (the first row the gather sums, counted from the halo)
+    /// moved up by `dr` rows and left by `dc` columns for a spring's end. The first block's
+    /// rows above the grid are the zeros in front of each plane (at least two rows and two
+    /// columns of them).
+    fn entry_row(
+        &self,
+        direction: usize,
+        row: usize,
+        w: usize,
+        local: usize,
+        (dr, dc): (usize, isize),
+        n: usize,
+    ) -> &[f64] {
+        let at = (self.plane_at(direction, row) + self.front + local * w).wrapping_sub(dr * w).wrapping_add_signed(-dc);
+        &self.springs[at..][..n]
+    }
 }
 
 /// The lengths of a [`WholeBlock`]'s buffers (counted before any is allocated).
@@ -1409,14 +1427,8 @@ fn gather_block<K: RowMethod>(
                 let mut signs = [1.0; SCALED_GROUP];
                 for (k, e) in group.iter().enumerate() {
                     let dir = stencil.directions[e.direction];
-                    let (dr, dc, first) = if e.end { (dir.dr, dir.dc, end_channel) } else { (0, 0, 0) };
-                    // As in the unscaled gather below: row `own.start − dr`, shifted by `−dc`.
-                    let at = |term_row: usize| {
-                        let at = (whole.plane_at(e.direction, term_row) + whole.front + (own.start - halo) * w)
-                            .wrapping_sub(dr * w)
-                            .wrapping_add_signed(-dc);
-                        &whole.springs[at..][..n]
-                    };
+                    let (shift, first) = if e.end { ((dir.dr, dir.dc), end_channel) } else { ((0, 0), 0) };
+                    let at = |term_row: usize| whole.entry_row(e.direction, term_row, w, own.start - halo, shift, n);
                     let channels = K::CHANNELS;
                     rows[k] = [at(first), at(first + 1), at(channels), at(channels + 1), at(channels + 2)];
                     signs[k] = if e.end { -1.0 } else { 1.0 };
@@ -1438,13 +1450,8 @@ fn gather_block<K: RowMethod>(
             let mut signs = [1.0; GATHER_GROUP];
             for (k, e) in group.iter().enumerate() {
                 let dir = stencil.directions[e.direction];
-                let (dr, dc, channel) = if e.end { (dir.dr, dir.dc, end_channel + term) } else { (0, 0, term) };
-                // Row `own.start − dr`, shifted by `−dc`: at least two rows and two columns
-                // into the front zeros (the first block's rows above the grid).
-                let at = (whole.plane_at(e.direction, channel * 3 + axis) + whole.front + (own.start - halo) * w)
-                    .wrapping_sub(dr * w)
-                    .wrapping_add_signed(-dc);
-                t[k] = &whole.springs[at..][..n];
+                let (shift, channel) = if e.end { ((dir.dr, dir.dc), end_channel + term) } else { ((0, 0), term) };
+                t[k] = whole.entry_row(e.direction, channel * 3 + axis, w, own.start - halo, shift, n);
                 signs[k] = if e.end { -1.0 } else { 1.0 };
             }
             sum_entries(&mut sum[..n], &t, &signs, g == 0);
@@ -1855,8 +1862,9 @@ fn scratch_sums(sums: &mut [Vec<f64>], n: usize) -> [&mut [f64]; 6] {
 }
 
 /// [`sum_entries`] for scaled terms ([`RowMethod::SCALED_TERMS`]): with `rows[k]` entry `k`'s
-/// `[s₀, s₁, u_x, u_y, u_z]` rows, sum row `3j + a` gets `± s_j · u_a` for each entry in order (from `+0` for the `first` group), the
-/// product the spring stage of an unscaled method would have stored. With `wide`, the sign
+/// `[s₀, s₁, u_x, u_y, u_z]` rows, sum row `3j + a` gets `± s_j · u_a` for each entry in order
+/// (from `+0` for the `first` group), the product the spring stage of an unscaled method would
+/// have stored. With `wide`, the sign
 /// patterns of the built-in cloths run the AVX-512F kernel (`scaled_gather_avx512`).
 #[inline(always)]
 fn sum_scaled_entries(
