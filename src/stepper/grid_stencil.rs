@@ -29,6 +29,13 @@
 //! `r₀ − 1` (its halo) from the old state, so each spring is computed once per block that needs
 //! it and nothing is shared between blocks.
 //!
+//! **Grids that stream their state step two steps at a time** ([`STREAM_MIN_BYTES`]): a *lead*
+//! sweep steps a block's rows (and two rows on either side) and hands each new row to a *trail*
+//! sweep a few rows behind, which steps it again into the next state buffer
+//! (`step_pair_block`, temporal blocking). The state between the two steps stays in the cache:
+//! each step moves half the bytes to and from memory. The same rows, terms and sums: the same
+//! bits.
+//!
 //! **Small blocks are stepped whole** ([`WHOLE_BLOCK_MAX_BYTES`]): each stage runs once over
 //! all the block's rows, laid end to end as one long row, instead of once per row, so that a
 //! 32-wide row does not pay each stage's fixed cost (the divider's pipeline filling, a gather
@@ -91,6 +98,10 @@ const L1_BYTES: usize = 48 << 10;
 /// Smallest pair of state buffers (current and next) whose next state is streamed to memory
 /// with non-temporal stores: larger than the caches, where the next step reads it from memory
 /// anyway. Below, the next state stays in cache for the next step's loads.
+///
+/// [`StencilRunner::steps`] also steps such a grid two steps at a time (`step_pair_block`):
+/// measured at 1024², 7–15 % faster for every method on one and two threads. At 256² and 512²
+/// (state in the shared cache) it was within ±3 %, so smaller grids step one at a time.
 pub const STREAM_MIN_BYTES: usize = 64 << 20;
 
 /// One spring offset of the stencil: the spring from site `(r, c)` to `(r + dr, c + dc)`.
@@ -492,8 +503,16 @@ pub const MAX_CHANNELS: usize = 4;
 #[derive(Debug, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
-    /// `[slot][direction][term row][LINE + column]`, padded with zeros (see [`padded`]).
+    /// `[slot][direction][term row][LINE + column]`, padded with zeros (see [`padded`]); with
+    /// `compact_ring`, `[direction][slot][term row][LINE + column]`.
     springs: Vec<f64>,
+    /// Whether the spring ring keeps, per direction `dr` rows down, the springs of its last
+    /// `dr + 1` rows (the gather of row `r` reads rows `r − dr` and `r`): 11 slots a full cloth
+    /// instead of `RING` = 3 for every direction (18). [`step_pair_block`]'s two sweeps use it,
+    /// so that both rings stay in the L2 cache (measured at 1024², one thread: the learnt steps
+    /// 7–8 % faster); a single sweep keeps the other (measured at 128²: the compact ring is
+    /// 5–7 % slower there, as the fifth session found).
+    compact_ring: bool,
     /// `[sum][axis][column]`.
     sums: Vec<Vec<f64>>,
     /// A row of zeros: the spring row of an entry that lies outside the grid.
@@ -641,6 +660,7 @@ impl Clone for BlockScratch {
         BlockScratch {
             state: std::array::from_fn(|_| StateRow::new(w)),
             springs: vec![0.0; self.springs.len()],
+            compact_ring: self.compact_ring,
             sums: vec![vec![0.0; w]; self.sums.len()],
             zeros: vec![0.0; w],
             term_rows: self.term_rows,
@@ -670,6 +690,7 @@ impl BlockScratch {
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
             // One cache line of slack, so that every row can start on a line (see `ring_offset`).
             springs: vec![0.0; RING * stencil.directions.len() * term_rows * padded(w) + LINE],
+            compact_ring: false,
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
             term_rows,
@@ -681,8 +702,16 @@ impl BlockScratch {
     }
 
     /// Offset of a padded spring row.
-    fn at(&self, stencil: &GridStencil, slot: usize, direction: usize, row: usize) -> usize {
-        ring_offset(&self.springs, stencil, self.term_rows, slot, direction, row)
+    fn at(&self, stencil: &GridStencil, r: usize, direction: usize, row: usize) -> usize {
+        ring_offset(&self.springs, stencil, self.term_rows, self.compact_ring, r, direction, row)
+    }
+
+    /// Reshapes the spring ring: compact ([`BlockScratch::compact_ring`]) or not.
+    fn set_compact_ring(&mut self, stencil: &GridStencil, on: bool) {
+        let slots =
+            if on { stencil.directions.iter().map(|d| d.dr + 1).sum() } else { RING * stencil.directions.len() };
+        self.springs = vec![0.0; slots * self.term_rows * padded(self.width) + LINE];
+        self.compact_ring = on;
     }
 }
 
@@ -692,12 +721,20 @@ fn ring_offset(
     springs: &[f64],
     stencil: &GridStencil,
     term_rows: usize,
-    slot: usize,
+    compact: bool,
+    r: usize,
     direction: usize,
     row: usize,
 ) -> usize {
     let aligned = springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
-    aligned + ((slot * stencil.directions.len() + direction) * term_rows + row) * padded(stencil.width)
+    let dirs = &stencil.directions;
+    let slot = if compact {
+        let first: usize = dirs[..direction].iter().map(|d| d.dr + 1).sum();
+        first + r % (dirs[direction].dr + 1)
+    } else {
+        (r % RING) * dirs.len() + direction
+    };
+    aligned + (slot * term_rows + row) * padded(stencil.width)
 }
 
 /// Length of a padded spring row: a front pad of [`LINE`] zeros, the row, at least
@@ -783,6 +820,9 @@ pub struct StencilRunner {
     springs: usize,
     block_rows: usize,
     blocks: Vec<BlockScratch>,
+    /// Each block's lead sweep, where [`StencilRunner::steps`] steps two at a time
+    /// ([`step_pair_block`]; a grid that streams its state); empty otherwise.
+    pairs: Vec<PairScratch>,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
 }
@@ -796,8 +836,15 @@ impl StencilRunner {
         assert!(K::CHANNELS <= MAX_CHANNELS && term_rows <= 3 * MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
         assert!(!K::SCALED_TERMS || K::SUMS == 2, "scaled terms are gathered into two sums");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
+        let mut block = BlockScratch::new(&stencil, term_rows, sums, !K::RING_HOLDS_STATE, rows);
+        let mut pairs = Vec::new();
+        if block.stream {
+            block.set_compact_ring(&stencil, true);
+            pairs = vec![PairScratch::new(&stencil, term_rows, sums, !K::RING_HOLDS_STATE, rows); count];
+        }
         StencilRunner {
-            blocks: vec![BlockScratch::new(&stencil, term_rows, sums, !K::RING_HOLDS_STATE, rows); count],
+            blocks: vec![block; count],
+            pairs,
             block_rows: rows,
             springs: system.springs.len(),
             next_position: vec![DVec3::ZERO; system.len()],
@@ -813,6 +860,25 @@ impl StencilRunner {
         for block in &mut self.blocks {
             block.stream = on;
         }
+    }
+
+    /// Steps two steps at a time in [`StencilRunner::steps`], or one, whatever the grid's size
+    /// (tests: both give the same bits).
+    #[cfg(test)]
+    pub(crate) fn set_pairs(&mut self, on: bool) {
+        let (stencil, rows) = (&self.stencil, self.block_rows);
+        let count = if on { self.blocks.len() } else { 0 };
+        for block in &mut self.blocks {
+            block.set_compact_ring(stencil, on);
+        }
+        self.pairs = self.blocks[..count]
+            .iter()
+            .map(|b| {
+                let mut pair = PairScratch::new(stencil, b.term_rows, b.sums.len() / 3, !b.unchanged.is_empty(), rows);
+                pair.lead.timing = b.timing;
+                pair
+            })
+            .collect();
     }
 
     /// Steps every block whole, whatever its size, or every block row by row (tests: both
@@ -834,7 +900,7 @@ impl StencilRunner {
 
     /// Turns the timing of each stage on (from zero) or off.
     pub fn time_stages(&mut self, on: bool) {
-        for block in &mut self.blocks {
+        for block in self.blocks.iter_mut().chain(self.pairs.iter_mut().map(|p| &mut p.lead)) {
             (block.timing, block.stage_ns) = (on, [0; STAGES]);
         }
     }
@@ -843,7 +909,7 @@ impl StencilRunner {
     #[must_use]
     pub fn stage_times(&self) -> StageTimes {
         let mut ns = [0; STAGES];
-        for block in &self.blocks {
+        for block in self.blocks.iter().chain(self.pairs.iter().map(|p| &p.lead)) {
             for (t, b) in ns.iter_mut().zip(block.stage_ns) {
                 *t += b;
             }
@@ -945,9 +1011,10 @@ impl StencilRunner {
         ];
         // The first step whose state broke the bounds (`usize::MAX`: none yet).
         let broken = AtomicUsize::new(usize::MAX);
+        let pairs = !self.pairs.is_empty();
         // A panic (a bug: the barrier passes it to every thread) still puts the buffers back.
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            let shared = SharedBuffers::new(&mut buffers, &mut self.blocks);
+            let shared = SharedBuffers::new(&mut buffers, &mut self.blocks, &mut self.pairs);
             let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
             let wide = Wide::detect(isa);
             let barrier = SpinBarrier::new(count);
@@ -959,9 +1026,9 @@ impl StencilRunner {
                     fused
                 } else {
                     let mut clock = StageClock::start(scratch.timing);
-                    // SAFETY: after the barrier of step `k − 1`, buffer `k % 2` is only read
+                    // SAFETY: after the barrier of step `k − 1`, state `k`'s buffer is only read
                     // until the next barrier.
-                    let state = unsafe { shared.state(k % 2) };
+                    let state = unsafe { shared.state(buffer_of(k, pairs)) };
                     let own = b * rows..((b + 1) * rows).min(stencil.height);
                     let within = wide.rows_within(stencil, bounds, state, own);
                     clock.lap(CHECK);
@@ -979,17 +1046,58 @@ impl StencilRunner {
                 let _guard = barrier.poison_on_unwind();
                 // SAFETY: thread `b` alone takes block `b`.
                 let scratch = unsafe { shared.scratch(b) };
-                for k in 0..n {
-                    // SAFETY: in step `k` every thread reads buffer `k % 2` and writes only its
-                    // own rows of the other; the barrier ends the step for all of them.
-                    let (state, x, v) = unsafe { shared.step(k, b, rows * stencil.width) };
-                    let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, bounds);
-                    judge(k, b, fused, scratch);
-                    barrier.wait();
-                    // Every thread judged state `k` before this barrier, so all threads agree;
-                    // a break in a later state (a thread ahead) waits for the next barrier.
-                    if broken.load(Relaxed) < k {
-                        return;
+                let mut k = 0;
+                while k < n {
+                    let read = buffer_of(k, pairs);
+                    // SAFETY: in step `k` (or steps `k` and `k + 1`) every thread reads state
+                    // `k`'s buffer and writes only its own rows of the other; the barrier ends
+                    // the step for all of them.
+                    let (state, x, v) = unsafe { shared.step(read, b, rows * stencil.width) };
+                    if pairs && k + 1 < n {
+                        // SAFETY: thread `b` alone takes block `b`.
+                        let pair = unsafe { shared.pair(b) };
+                        let (fused, fused_next) = step_pair_block(
+                            isa,
+                            stencil,
+                            method,
+                            sys,
+                            state,
+                            dt,
+                            b * rows,
+                            x,
+                            v,
+                            scratch,
+                            pair,
+                            bounds,
+                        );
+                        judge(k, b, fused, scratch);
+                        if !fused_next {
+                            broken.fetch_min(k, Relaxed);
+                        }
+                        barrier.wait();
+                        let first_broken = broken.load(Relaxed);
+                        if first_broken == k {
+                            // State `k + 1` broke the bounds, and was only handed on between the
+                            // sweeps: step `k` again, alone, into its buffer.
+                            // SAFETY: as above; every thread does this and nothing else.
+                            let (state, x, v) = unsafe { shared.step(read, b, rows * stencil.width) };
+                            let _ = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, None);
+                        }
+                        if first_broken <= k {
+                            return;
+                        }
+                        k += 2;
+                    } else {
+                        let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, bounds);
+                        judge(k, b, fused, scratch);
+                        barrier.wait();
+                        // Every thread judged state `k` before this barrier, so all threads
+                        // agree; a break in a later state (a thread ahead) waits for the next
+                        // barrier.
+                        if broken.load(Relaxed) < k {
+                            return;
+                        }
+                        k += 1;
                     }
                 }
                 judge(n, b, true, scratch);
@@ -1011,7 +1119,8 @@ impl StencilRunner {
         // The state of the last step kept: the one that broke the bounds, or step `n − 1`'s.
         let last = broken.unwrap_or(n - 1);
         let [(x0, v0), (x1, v1)] = buffers;
-        let ((x, v), (next_x, next_v)) = if last % 2 == 1 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
+        let ((x, v), (next_x, next_v)) =
+            if buffer_of(last + 1, pairs) == 0 { ((x0, v0), (x1, v1)) } else { ((x1, v1), (x0, v0)) };
         (system.particles.position, system.particles.velocity) = (x, v);
         (self.next_position, self.next_velocity) = (next_x, next_v);
         if let Err(panic) = outcome {
@@ -1027,10 +1136,21 @@ impl StencilRunner {
     }
 }
 
+/// The state buffer that holds state `s` (the state after `s` steps) in
+/// [`StencilRunner::steps_within`]: the buffers alternate every step, or with `pairs`, every two
+/// steps (states `2p` in buffer `p % 2`; state `2p + 1`, when it is kept, in the other).
+fn buffer_of(s: usize, pairs: bool) -> usize {
+    if pairs {
+        s.div_ceil(2) % 2
+    } else {
+        s % 2
+    }
+}
+
 /// The two state buffers and the block scratch, shared by the threads of
 /// [`StencilRunner::steps`].
 ///
-/// In step `k` every thread reads buffer `k % 2` (shared) and writes its own block's rows of
+/// In step `k` every thread reads state `k`'s buffer (shared) and writes its own block's rows of
 /// the other (disjoint), and uses its own block's scratch; a barrier separates the steps.
 struct SharedBuffers {
     position: [*mut DVec3; 2],
@@ -1038,13 +1158,20 @@ struct SharedBuffers {
     len: usize,
     blocks: *mut BlockScratch,
     count: usize,
+    /// The blocks' lead sweeps (none, or `count`).
+    pairs: *mut PairScratch,
+    pair_count: usize,
 }
 
 // SAFETY: see the type's docs; access is ordered by the barrier.
 unsafe impl Sync for SharedBuffers {}
 
 impl SharedBuffers {
-    fn new(buffers: &mut [(Vec<DVec3>, Vec<DVec3>); 2], blocks: &mut [BlockScratch]) -> Self {
+    fn new(
+        buffers: &mut [(Vec<DVec3>, Vec<DVec3>); 2],
+        blocks: &mut [BlockScratch],
+        pairs: &mut [PairScratch],
+    ) -> Self {
         let len = buffers[0].0.len();
         assert!(buffers.iter().all(|(x, v)| x.len() == len && v.len() == len), "state buffers of one length");
         let [(x0, v0), (x1, v1)] = buffers;
@@ -1054,7 +1181,20 @@ impl SharedBuffers {
             len,
             blocks: blocks.as_mut_ptr(),
             count: blocks.len(),
+            pairs: pairs.as_mut_ptr(),
+            pair_count: pairs.len(),
         }
+    }
+
+    /// The lead sweep's scratch of block `b`.
+    ///
+    /// # Safety
+    /// One thread per block.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn pair(&self, b: usize) -> &mut PairScratch {
+        assert!(b < self.pair_count, "pair {b} of {}", self.pair_count);
+        // SAFETY: in bounds; the caller's contract makes it exclusive.
+        unsafe { &mut *self.pairs.add(b) }
     }
 
     /// The scratch of block `b`.
@@ -1082,14 +1222,14 @@ impl SharedBuffers {
         }
     }
 
-    /// Step `k` of block `b` (blocks of `block_len` particles): the state it reads and its rows
-    /// of the next state.
+    /// A step of block `b` (blocks of `block_len` particles) from buffer `read`: the state it
+    /// reads and its rows of the other buffer.
     ///
     /// # Safety
-    /// Every thread in step `k` at once, each with its own `b`, and no thread in another step.
+    /// Every thread in the same step at once, each with its own `b`, and no thread in another.
     #[allow(clippy::mut_from_ref)]
-    unsafe fn step(&self, k: usize, b: usize, block_len: usize) -> (State<'_>, &mut [DVec3], &mut [DVec3]) {
-        let (read, write) = (k % 2, (k + 1) % 2);
+    unsafe fn step(&self, read: usize, b: usize, block_len: usize) -> (State<'_>, &mut [DVec3], &mut [DVec3]) {
+        let write = 1 - read;
         let start = (b * block_len).min(self.len);
         let end = ((b + 1) * block_len).min(self.len);
         // SAFETY: the buffers live as long as `self` is used (`steps`); the read buffer is only
@@ -1218,74 +1358,275 @@ fn step_block<K: RowMethod>(
     scratch: &mut BlockScratch,
     bounds: Option<&StateBounds>,
 ) -> bool {
-    let (w, h) = (stencil.width, stencil.height);
+    let w = stencil.width;
     if scratch.whole.as_ref().is_some_and(|whole| whole.rows * w >= next_x.len()) {
         return step_whole_block(isa, stencil, method, system, state, dt, first_row, next_x, next_v, scratch, bounds);
     }
-    let wide = Wide::detect(isa);
-    let end_row = first_row + next_x.len() / w;
-    let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
-    let mut within = true;
+    let own = first_row..first_row + next_x.len() / w;
+    let source = RowSource::buffer(state);
+    let mut sweep = Sweep::new(isa, stencil, method, system, dt, own.clone(), bounds);
     let mut clock = StageClock::start(scratch.timing);
-    // A method whose load changes the rows is checked on a second copy of them, as they are.
-    let check_unchanged = bounds.is_some() && !K::RING_HOLDS_STATE;
-    for r in halo..(halo + RING).min(h) {
-        let copy = check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
-        wide.load_row(method, system, state, dt, r, w, &mut scratch.state[r % RING], copy);
+    sweep.start(source, scratch, &mut clock);
+    for r in sweep.halo..own.end {
+        sweep.springs(r, scratch, &mut clock);
+        if r >= own.start {
+            let row = (r - own.start) * w;
+            sweep.update(r, scratch, &mut next_x[row..][..w], &mut next_v[row..][..w], &mut clock);
+        }
+        sweep.load_after(r, source, scratch, &mut clock);
     }
-    clock.lap(LOAD);
-    let fused_stretch = bounds.filter(|b| b.checks_stretch() && K::RING_HOLDS_STATE);
-    let stretch2 = fused_stretch.map(StateBounds::max_stretch_squared);
-    for r in halo..end_row {
-        if let Some(bounds) = bounds {
-            if check_unchanged {
-                within &= wide.ring_particles_within(bounds, r, w, &scratch.unchanged);
-                within &= wide.ring_springs_within(stencil, bounds, r, &scratch.unchanged);
+    sweep.finish(scratch, &mut clock);
+    clock.add_to(&mut scratch.stage_ns);
+    sweep.within
+}
+
+/// Two steps of a block at once, each row through memory once: rows
+/// `first_row..first_row + next_x.len() / width` of the state two steps after `state`, into
+/// `next_x` and `next_v`, the same bits as two [`step_block`]s (temporal blocking).
+///
+/// A *lead* sweep steps `state` over the block's rows and `MAX_ROW_OFFSET` rows on either side
+/// (the rows the second step's springs read; the neighbouring blocks compute them too), and
+/// hands each new row to a *trail* sweep through a ring of [`RING`] rows in `pair`. The trail
+/// steps those rows again, a few rows behind, into the block's rows of the output. The
+/// intermediate state is never written to a state buffer: on a grid that streams its state
+/// (larger than the caches) a step's traffic to and from memory halves.
+///
+/// With `bounds`, returns the verdicts of the fused checks on the two states it reads: `state`
+/// (the lead's) and the state after one step (the trail's, as it loads the handed rows).
+#[allow(clippy::too_many_arguments)]
+fn step_pair_block<K: RowMethod>(
+    isa: Isa,
+    stencil: &GridStencil,
+    method: &K,
+    system: &System,
+    state: State<'_>,
+    dt: f64,
+    first_row: usize,
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+    scratch: &mut BlockScratch,
+    pair: &mut PairScratch,
+    bounds: Option<&StateBounds>,
+) -> (bool, bool) {
+    let (w, h) = (stencil.width, stencil.height);
+    let own = first_row..first_row + next_x.len() / w;
+    let lead_own = first_row.saturating_sub(MAX_ROW_OFFSET)..(own.end + MAX_ROW_OFFSET).min(h);
+    let source = RowSource::buffer(state);
+    let mut lead = Sweep::new(isa, stencil, method, system, dt, lead_own.clone(), bounds);
+    let mut trail = Sweep::new(isa, stencil, method, system, dt, own.clone(), bounds);
+    debug_assert!(trail.halo == lead_own.start && trail.loads_end == lead_own.end, "the trail reads the lead's rows");
+    // One clock for both sweeps, charged to the block's scratch.
+    let mut clock = StageClock::start(scratch.timing);
+    lead.start(source, &mut pair.lead, &mut clock);
+    // The lead's next row: it runs ahead until the row the trail loads next is handed on.
+    let mut lead_row = lead.halo;
+    let mut lead_through = |row: usize, pair: &mut PairScratch, clock: &mut StageClock| {
+        while lead_row <= row {
+            let r = lead_row;
+            lead.springs(r, &mut pair.lead, clock);
+            if r >= lead_own.start {
+                let slot = (r % RING) * w;
+                let (x, v) = (&mut pair.hand_x[slot..][..w], &mut pair.hand_v[slot..][..w]);
+                lead.update(r, &mut pair.lead, x, v, clock);
+            }
+            lead.load_after(r, source, &mut pair.lead, clock);
+            lead_row += 1;
+        }
+    };
+    lead_through((trail.halo + RING).min(trail.loads_end) - 1, pair, &mut clock);
+    trail.start(RowSource::hand_off(&pair.hand_x, &pair.hand_v), scratch, &mut clock);
+    for r in trail.halo..own.end {
+        trail.springs(r, scratch, &mut clock);
+        if r >= own.start {
+            let row = (r - own.start) * w;
+            trail.update(r, scratch, &mut next_x[row..][..w], &mut next_v[row..][..w], &mut clock);
+        }
+        if trail.loads(r + RING) {
+            lead_through(r + RING, pair, &mut clock);
+            trail.load_after(r, RowSource::hand_off(&pair.hand_x, &pair.hand_v), scratch, &mut clock);
+        }
+    }
+    lead_through(lead_own.end - 1, pair, &mut clock);
+    trail.finish(scratch, &mut clock);
+    clock.add_to(&mut scratch.stage_ns);
+    (lead.within, trail.within)
+}
+
+/// The scratch of a block's lead sweep in [`step_pair_block`], and the rows it hands on.
+#[derive(Debug, Clone, Default)]
+struct PairScratch {
+    /// The lead's rings (it never streams, and is never stepped whole).
+    lead: BlockScratch,
+    /// `[slot][column]`: the rows of the intermediate state, [`RING`] of them.
+    hand_x: Vec<DVec3>,
+    hand_v: Vec<DVec3>,
+}
+
+impl PairScratch {
+    fn new(stencil: &GridStencil, term_rows: usize, sums: usize, unchanged_rows: bool, rows: usize) -> Self {
+        let mut lead = BlockScratch::new(stencil, term_rows, sums, unchanged_rows, rows);
+        lead.set_compact_ring(stencil, true);
+        (lead.stream, lead.whole) = (false, None);
+        let hand = vec![DVec3::ZERO; RING * stencil.width];
+        PairScratch { lead, hand_x: hand.clone(), hand_v: hand }
+    }
+}
+
+/// Where a [`Sweep`] loads its rows from: a state buffer (row `r` at particles `r·w..`), or
+/// the ring of rows a lead sweep hands on (row `r` in slot `r % RING`).
+#[derive(Clone, Copy)]
+struct RowSource<'a> {
+    state: State<'a>,
+    ring: bool,
+}
+
+impl<'a> RowSource<'a> {
+    fn buffer(state: State<'a>) -> Self {
+        RowSource { state, ring: false }
+    }
+
+    fn hand_off(x: &'a [DVec3], v: &'a [DVec3]) -> Self {
+        RowSource { state: State { position: x, velocity: v }, ring: true }
+    }
+
+    /// The row of `state` that holds grid row `r`.
+    fn row(&self, r: usize) -> usize {
+        if self.ring {
+            r % RING
+        } else {
+            r
+        }
+    }
+}
+
+/// One block's step as a sweep down its rows, one row at a time: [`step_block`]'s stages (see
+/// the module docs), in calls that [`step_pair_block`] can interleave with a second sweep's.
+///
+/// For each row `r` from `halo` to the end of `own`, in order: [`Sweep::springs`] (with the
+/// fused checks), [`Sweep::update`] for the rows it owns, and [`Sweep::load_after`].
+struct Sweep<'a, K> {
+    wide: Wide,
+    stencil: &'a GridStencil,
+    method: &'a K,
+    system: &'a System,
+    dt: f64,
+    /// The rows it updates.
+    own: Range<usize>,
+    /// The first row whose springs it computes, `MAX_ROW_OFFSET` above `own` (its halo).
+    halo: usize,
+    /// The end of the rows it loads: a spring of its last row reaches `MAX_ROW_OFFSET` rows
+    /// further (a row beyond is the next block's: loading it would fetch it from the other core).
+    loads_end: usize,
+    bounds: Option<&'a StateBounds>,
+    /// A method whose load changes the rows is checked on a second copy of them, as they are.
+    check_unchanged: bool,
+    stretch2: Option<f64>,
+    /// Whether the checked state kept within the bounds so far (true without bounds).
+    within: bool,
+}
+
+impl<'a, K: RowMethod> Sweep<'a, K> {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        isa: Isa,
+        stencil: &'a GridStencil,
+        method: &'a K,
+        system: &'a System,
+        dt: f64,
+        own: Range<usize>,
+        bounds: Option<&'a StateBounds>,
+    ) -> Self {
+        let fused_stretch = bounds.filter(|b| b.checks_stretch() && K::RING_HOLDS_STATE);
+        Sweep {
+            wide: Wide::detect(isa),
+            stencil,
+            method,
+            system,
+            dt,
+            halo: own.start.saturating_sub(MAX_ROW_OFFSET),
+            loads_end: (own.end + MAX_ROW_OFFSET).min(stencil.height),
+            own,
+            bounds,
+            check_unchanged: bounds.is_some() && !K::RING_HOLDS_STATE,
+            stretch2: fused_stretch.map(StateBounds::max_stretch_squared),
+            within: true,
+        }
+    }
+
+    /// Loads the ring's first rows.
+    fn start(&mut self, source: RowSource<'_>, scratch: &mut BlockScratch, clock: &mut StageClock) {
+        for r in self.halo..(self.halo + RING).min(self.loads_end) {
+            self.load(r, source, scratch);
+        }
+        clock.lap(LOAD);
+    }
+
+    /// Row `r`'s checks and the terms of the springs starting on it.
+    #[inline(always)]
+    fn springs(&mut self, r: usize, scratch: &mut BlockScratch, clock: &mut StageClock) {
+        let (wide, stencil, w) = (self.wide, self.stencil, self.stencil.width);
+        if let Some(bounds) = self.bounds {
+            if self.check_unchanged {
+                self.within &= wide.ring_particles_within(bounds, r, w, &scratch.unchanged);
+                self.within &= wide.ring_springs_within(stencil, bounds, r, &scratch.unchanged);
             } else {
-                within &= wide.ring_particles_within(bounds, r, w, &scratch.state);
+                self.within &= wide.ring_particles_within(bounds, r, w, &scratch.state);
             }
             clock.lap(CHECK);
         }
-        within &= wide.spring_rows(stencil, method, r, scratch, stretch2, wide.0);
+        self.within &= wide.spring_rows(stencil, self.method, r, scratch, self.stretch2, wide.0);
         clock.lap(SPRINGS);
-        if r >= first_row {
-            wide.gather_row::<K>(stencil, r, scratch, wide.0);
-            clock.lap(GATHER);
-            let row = (r - first_row) * w;
-            let (x, v) = (&mut next_x[row..][..w], &mut next_v[row..][..w]);
-            if scratch.stream {
-                let (ox, ov) = (&mut scratch.out_x, &mut scratch.out_v);
-                wide.update_row(
-                    method,
-                    system,
-                    dt,
-                    r * w,
-                    scratch.state[r % RING].columns(0..w),
-                    &scratch.sums,
-                    ox,
-                    ov,
-                );
-                stream_copy(ox, x);
-                stream_copy(ov, v);
-            } else {
-                wide.update_row(method, system, dt, r * w, scratch.state[r % RING].columns(0..w), &scratch.sums, x, v);
-            }
-            clock.lap(UPDATE);
+    }
+
+    /// The sums of own row `r` (after the springs of row `r`) and its next state, into `x`
+    /// and `v` (through the scratch's out row and streamed, where the scratch streams).
+    #[inline(always)]
+    fn update(&self, r: usize, scratch: &mut BlockScratch, x: &mut [DVec3], v: &mut [DVec3], clock: &mut StageClock) {
+        debug_assert!(self.own.contains(&r));
+        let (wide, w) = (self.wide, self.stencil.width);
+        wide.gather_row::<K>(self.stencil, r, scratch, wide.0);
+        clock.lap(GATHER);
+        let (method, system, dt) = (self.method, self.system, self.dt);
+        let state = scratch.state[r % RING].columns(0..w);
+        if scratch.stream {
+            let (ox, ov) = (&mut scratch.out_x, &mut scratch.out_v);
+            wide.update_row(method, system, dt, r * w, state, &scratch.sums, ox, ov);
+            stream_copy(ox, x);
+            stream_copy(ov, v);
+        } else {
+            wide.update_row(method, system, dt, r * w, state, &scratch.sums, x, v);
         }
-        // The last spring row, `end_row − 1`, reads state rows up to `end_row + 1`: a row
-        // beyond is the next block's, and loading it would fetch it from the other core.
-        if r + RING < h.min(end_row + MAX_ROW_OFFSET) {
-            let copy = check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
-            wide.load_row(method, system, state, dt, r + RING, w, &mut scratch.state[r % RING], copy);
+        clock.lap(UPDATE);
+    }
+
+    /// Whether the sweep loads row `r` (after row `r − RING`).
+    fn loads(&self, r: usize) -> bool {
+        r < self.loads_end && r >= self.halo + RING
+    }
+
+    /// After row `r`, the row `RING` rows below it into the slot row `r` leaves.
+    #[inline(always)]
+    fn load_after(&self, r: usize, source: RowSource<'_>, scratch: &mut BlockScratch, clock: &mut StageClock) {
+        if self.loads(r + RING) {
+            self.load(r + RING, source, scratch);
             clock.lap(LOAD);
         }
     }
-    if scratch.stream {
-        stream_fence();
-        clock.lap(UPDATE);
+
+    #[inline(always)]
+    fn load(&self, r: usize, source: RowSource<'_>, scratch: &mut BlockScratch) {
+        let copy = self.check_unchanged.then(|| &mut scratch.unchanged[r % RING]);
+        let (w, row) = (self.stencil.width, &mut scratch.state[r % RING]);
+        self.wide.load_row(self.method, self.system, source.state, self.dt, source.row(r), r, w, row, copy);
     }
-    clock.add_to(&mut scratch.stage_ns);
-    within
+
+    /// Ends the sweep: its streamed stores fenced.
+    fn finish(&self, scratch: &BlockScratch, clock: &mut StageClock) {
+        if scratch.stream {
+            stream_fence();
+            clock.lap(UPDATE);
+        }
+    }
 }
 
 /// [`step_block`] for a block whose scratch fits [`WHOLE_BLOCK_MAX_BYTES`]: the same stages,
@@ -1561,7 +1902,7 @@ macro_rules! stage {
     };
 }
 
-stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
+stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, source_row: usize, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool));
 stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, first: usize, n: usize, block: &mut StateRow));
@@ -1675,7 +2016,7 @@ fn rows_within(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, ro
     true
 }
 
-/// Stage 1: row `r` of the state, as `method` loads it.
+/// Stage 1: row `r` of the grid, row `source_row` of `state`, as `method` loads it.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn load_row<K: RowMethod>(
@@ -1683,12 +2024,13 @@ fn load_row<K: RowMethod>(
     system: &System,
     state: State<'_>,
     dt: f64,
+    source_row: usize,
     r: usize,
     w: usize,
     row: &mut StateRow,
     unchanged: Option<&mut StateRow>,
 ) {
-    row.load(state, r, w);
+    row.load(state, source_row, w);
     if !K::RING_HOLDS_STATE {
         if let Some(copy) = unchanged {
             copy.copy_from(row, w);
@@ -1733,7 +2075,7 @@ fn spring_rows<K: RowMethod>(
     for (d, dir) in stencil.directions.iter().enumerate() {
         let cols = dir.columns(w);
         let n = cols.len();
-        let start = scratch.at(stencil, slot, d, 0);
+        let start = scratch.at(stencil, r, d, 0);
         let region = &mut scratch.springs[start..start + rows * padded(w)];
         let mut out: [&mut [f64]; MAX_CHANNELS * 3] = Default::default();
         for (k, row) in region.chunks_exact_mut(padded(w)).enumerate() {
@@ -1807,7 +2149,15 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
                 let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
                 if let Some(row) = row {
                     let first = if e.end { end_channel } else { 0 };
-                    let at0 = ring_offset(&scratch.springs, stencil, scratch.term_rows, row % RING, e.direction, 0);
+                    let at0 = ring_offset(
+                        &scratch.springs,
+                        stencil,
+                        scratch.term_rows,
+                        scratch.compact_ring,
+                        row,
+                        e.direction,
+                        0,
+                    );
                     let at = |term_row: usize| {
                         &scratch.springs[at0 + term_row * padded(w) + (LINE as isize + shift) as usize..][..w]
                     };
@@ -1838,7 +2188,8 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
                         &scratch.springs,
                         stencil,
                         scratch.term_rows,
-                        row % RING,
+                        scratch.compact_ring,
+                        row,
                         e.direction,
                         channel * 3 + axis,
                     );
@@ -2026,20 +2377,7 @@ pub(crate) const SCALED_GROUP: usize = 12;
 /// break must agree too (part-way, for the reference).
 #[cfg(test)]
 pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
-    use crate::system::Springs;
-    let full = |name: &str| crate::scene::load(name).unwrap().build().unwrap();
-    let unbent = {
-        let sys = full("cloth-21x30");
-        let (sp, mut kept) = (&sys.springs, Springs::default());
-        for s in 0..sp.len() {
-            let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
-            if (i / 21).abs_diff(j / 21) < 2 && (i % 21).abs_diff(j % 21) < 2 {
-                kept.push(i, j, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
-            }
-        }
-        System::new(sys.particles.clone(), kept, sys.gravity, sys.topology).unwrap()
-    };
-    for mut sys in [full("cloth-37x23"), full("warp-cloth-32"), full("cloth-64x24"), unbent] {
+    for mut sys in test_cloths() {
         for (p, v) in sys.particles.velocity.iter_mut().enumerate() {
             *v = DVec3::new((p as f64 * 0.37).sin(), (p as f64 * 0.11).cos(), 0.2);
         }
@@ -2063,10 +2401,7 @@ pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
                 (s, broken, verdict)
             })
         };
-        let bits = |s: &System| {
-            let (x, v) = (&s.particles.position, &s.particles.velocity);
-            x.iter().chain(v).map(|p| p.to_array().map(f64::to_bits)).collect::<Vec<_>>()
-        };
+        let bits = bits_of;
         let (rows, rows_broken, rows_verdict) = run(false, 1);
         assert!(rows_verdict.is_some(), "the bound breaks");
         for threads in [1, 2, 3] {
@@ -2077,6 +2412,85 @@ pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
             assert_eq!(bits(&whole_broken), bits(&rows_broken), "{case}");
         }
     }
+}
+
+/// Checks that stepping two steps at a time ([`step_pair_block`], with the compact ring) gives
+/// the bits of stepping one at a time for `method` (per-direction data for six directions,
+/// per-particle data for 2000 particles): on the cloths of [`assert_whole_blocks_match`], on 1,
+/// 2 and 3 threads, streamed or not, for odd and even counts of `steps`, and for
+/// `steps_within` with bounds that break at even and at odd steps of the run (where the
+/// intermediate state, only handed on between the sweeps, must be stepped again).
+#[cfg(test)]
+pub(crate) fn assert_pairs_match<K: RowMethod>(method: &K) {
+    let mut parities = [false; 2];
+    for mut sys in test_cloths() {
+        for (p, v) in sys.particles.velocity.iter_mut().enumerate() {
+            *v = DVec3::new((p as f64 * 0.37).sin(), (p as f64 * 0.11).cos(), 0.2);
+        }
+        sys.particles.external_force[3] = DVec3::new(0.5, -2.0, 0.25);
+        let dt = 2e-3;
+        let run = |pairs: bool, stream: bool, threads: usize, lead: usize, max_speed: f64| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut s = sys.clone();
+                let mut runner = runner_for::<K>(&s, crate::stepper::Strategy::Stencil).unwrap().unwrap();
+                runner.set_whole_blocks(false);
+                runner.set_pairs(pairs);
+                runner.set_streaming(stream);
+                runner.steps(Isa::detect(), method, &mut s, dt, lead);
+                let mut broken = s.clone();
+                let bounds = StateBounds { max_speed, max_stretch_ratio: max_speed.max(10.0) };
+                let verdict = runner.steps_within(Isa::detect(), method, &mut broken, dt, 400, Some(&bounds));
+                runner.steps(Isa::detect(), method, &mut s, dt, 4);
+                (bits_of(&s), bits_of(&broken), verdict)
+            })
+        };
+        for lead in [5, 6] {
+            // Gravity breaks the lower speeds part-way through the reference's run; the
+            // superposed test model grows tenfold a step and breaks the higher ones.
+            for max_speed in [1.5, 1.6, 1.8, 2.5, 1e3, 1e4, 1e6] {
+                let single = run(false, false, 1, lead, max_speed);
+                if let Some(k) = single.2 {
+                    parities[k % 2] |= k > 0;
+                }
+                for (threads, stream) in [(1, false), (2, false), (3, false), (1, true), (2, true)] {
+                    let case = format!(
+                        "{} particles, {threads} threads, stream {stream}, {lead} steps first, max speed {max_speed}",
+                        sys.len()
+                    );
+                    assert_eq!(run(true, stream, threads, lead, max_speed), single, "{case}");
+                }
+            }
+        }
+    }
+    assert_eq!(parities, [true, true], "the bounds break at even and odd steps past the first");
+}
+
+/// The cloths the stencil's equivalence checks run on: odd and even widths, narrow and wide
+/// blocks, and one without its bend springs (the other sign patterns of the gather).
+#[cfg(test)]
+fn test_cloths() -> Vec<System> {
+    use crate::system::Springs;
+    let full = |name: &str| crate::scene::load(name).unwrap().build().unwrap();
+    let unbent = {
+        let sys = full("cloth-21x30");
+        let (sp, mut kept) = (&sys.springs, Springs::default());
+        for s in 0..sp.len() {
+            let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
+            if (i / 21).abs_diff(j / 21) < 2 && (i % 21).abs_diff(j % 21) < 2 {
+                kept.push(i, j, sp.rest_length[s], sp.stiffness[s], sp.damping[s]);
+            }
+        }
+        System::new(sys.particles.clone(), kept, sys.gravity, sys.topology).unwrap()
+    };
+    vec![full("cloth-37x23"), full("warp-cloth-32"), full("cloth-64x24"), unbent]
+}
+
+/// The bits of a system's positions and velocities.
+#[cfg(test)]
+fn bits_of(s: &System) -> Vec<[u64; 3]> {
+    let (x, v) = (&s.particles.position, &s.particles.velocity);
+    x.iter().chain(v).map(|p| p.to_array().map(f64::to_bits)).collect()
 }
 
 /// Checks that `method`'s AVX-512F spring rows give the bits of its generic ones, and the same

@@ -577,14 +577,15 @@ mod tests {
         grid_stencil::assert_avx512_spring_rows_match(&method, frames.len());
     }
 
-    /// Blocks stepped whole give the bits of blocks stepped row by row (external step in the
-    /// load, checked on the state as it was).
+    /// Blocks stepped whole, and pairs of steps, give the bits of blocks stepped row by row, one
+    /// step at a time (external step in the load, checked on the state as it was).
     #[test]
-    fn whole_blocks_give_the_bits_of_rows() {
+    fn whole_blocks_and_pairs_of_steps_give_the_bits_of_rows() {
         let (model, _) = lk::fitted_looking_model();
         let frames = lk::full_cloth_frames(model.frame.rest_length);
         let inv_valence: Vec<f64> = (0..2000).map(|p| 1.0 / (3 + p % 6) as f64).collect();
         let method = AveragedRows { model: &model, frames: &frames, inv_valence: &inv_valence };
         grid_stencil::assert_whole_blocks_match(&method);
+        grid_stencil::assert_pairs_match(&method);
     }
 }

@@ -515,9 +515,10 @@ mod tests {
         grid_stencil::assert_avx512_spring_rows_match(&method, frames.len());
     }
 
-    /// Blocks stepped whole give the bits of blocks stepped row by row.
+    /// Blocks stepped whole, and pairs of steps (temporal blocking), give the bits of blocks
+    /// stepped row by row, one step at a time.
     #[test]
-    fn whole_blocks_give_the_bits_of_rows() {
+    fn whole_blocks_and_pairs_of_steps_give_the_bits_of_rows() {
         let (model, _) = lk::fitted_looking_model();
         let frames = lk::full_cloth_frames(model.frame.rest_length);
         let method = SuperposedRows {
@@ -527,5 +528,6 @@ mod tests {
             training_mass: model.frame.mass,
         };
         grid_stencil::assert_whole_blocks_match(&method);
+        grid_stencil::assert_pairs_match(&method);
     }
 }

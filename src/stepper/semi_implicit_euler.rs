@@ -379,12 +379,14 @@ mod tests {
     use super::*;
     use crate::scene;
 
-    /// Blocks stepped whole give the bits of blocks stepped row by row.
+    /// Blocks stepped whole, and pairs of steps (temporal blocking), give the bits of blocks
+    /// stepped row by row, one step at a time.
     #[test]
-    fn whole_blocks_give_the_bits_of_rows() {
+    fn whole_blocks_and_pairs_of_steps_give_the_bits_of_rows() {
         let sys = scene::load("cloth-37x23").unwrap().build().unwrap();
         let stencil = grid_stencil::GridStencil::detect(&sys).unwrap();
         grid_stencil::assert_whole_blocks_match(&SpringForceRows { classes: stencil.classes() });
+        grid_stencil::assert_pairs_match(&SpringForceRows { classes: stencil.classes() });
     }
 
     /// The next state streamed to memory (non-temporal stores, used above 64 MiB of state) is
