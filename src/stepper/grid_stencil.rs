@@ -513,6 +513,9 @@ pub struct BlockScratch {
     /// 7–8 % faster); a single sweep keeps the other (measured at 128²: the compact ring is
     /// 5–7 % slower there, as the fifth session found).
     compact_ring: bool,
+    /// `[direction][r % SLOT_PERIOD]`: the ring slot of the springs of row `r` (see
+    /// [`ring_offset`]).
+    ring_slots: Vec<[usize; SLOT_PERIOD]>,
     /// `[sum][axis][column]`.
     sums: Vec<Vec<f64>>,
     /// A row of zeros: the spring row of an entry that lies outside the grid.
@@ -661,6 +664,7 @@ impl Clone for BlockScratch {
             state: std::array::from_fn(|_| StateRow::new(w)),
             springs: vec![0.0; self.springs.len()],
             compact_ring: self.compact_ring,
+            ring_slots: self.ring_slots.clone(),
             sums: vec![vec![0.0; w]; self.sums.len()],
             zeros: vec![0.0; w],
             term_rows: self.term_rows,
@@ -691,6 +695,7 @@ impl BlockScratch {
             // One cache line of slack, so that every row can start on a line (see `ring_offset`).
             springs: vec![0.0; RING * stencil.directions.len() * term_rows * padded(w) + LINE],
             compact_ring: false,
+            ring_slots: ring_slot_table(stencil, false),
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
             term_rows,
@@ -703,7 +708,7 @@ impl BlockScratch {
 
     /// Offset of a padded spring row.
     fn at(&self, stencil: &GridStencil, r: usize, direction: usize, row: usize) -> usize {
-        ring_offset(&self.springs, stencil, self.term_rows, self.compact_ring, r, direction, row)
+        ring_offset(&self.springs, stencil, self.term_rows, &self.ring_slots, r, direction, row)
     }
 
     /// Reshapes the spring ring: compact ([`BlockScratch::compact_ring`]) or not.
@@ -712,29 +717,51 @@ impl BlockScratch {
             if on { stencil.directions.iter().map(|d| d.dr + 1).sum() } else { RING * stencil.directions.len() };
         self.springs = vec![0.0; slots * self.term_rows * padded(self.width) + LINE];
         self.compact_ring = on;
+        self.ring_slots = ring_slot_table(stencil, on);
     }
 }
 
 /// Offset in the spring ring `springs` of the padded term row `row` of `direction` in `slot`
 /// (of `term_rows` a direction): the first cache line of the buffer, then whole rows.
+#[inline(always)]
 fn ring_offset(
     springs: &[f64],
     stencil: &GridStencil,
     term_rows: usize,
-    compact: bool,
+    slots: &[[usize; SLOT_PERIOD]],
     r: usize,
     direction: usize,
     row: usize,
 ) -> usize {
     let aligned = springs.as_ptr().align_offset(LINE * std::mem::size_of::<f64>());
+    aligned + (slots[direction][r % SLOT_PERIOD] * term_rows + row) * padded(stencil.width)
+}
+
+/// Most adjacency entries of a stencil: two per direction, of at most 12 (`dr = 0`: `dc` = 1,
+/// 2; `dr` = 1, 2: `dc` = −2..=2).
+const MAX_ENTRIES: usize = 24;
+
+/// A period of every ring's slots: `RING` and each compact ring's `dr + 1` divide it. A
+/// constant, so that `r % SLOT_PERIOD` compiles to a multiplication: the gather looks up 60
+/// slots a row, and a branch on the ring's shape there made the step 5 % slower at 64².
+const SLOT_PERIOD: usize = 6;
+
+/// The ring slot of each direction's springs of row `r`, at `[direction][r % SLOT_PERIOD]`:
+/// `[slot][direction]` in order, or with `compact`, each direction's `dr + 1` slots in turn.
+fn ring_slot_table(stencil: &GridStencil, compact: bool) -> Vec<[usize; SLOT_PERIOD]> {
     let dirs = &stencil.directions;
-    let slot = if compact {
-        let first: usize = dirs[..direction].iter().map(|d| d.dr + 1).sum();
-        first + r % (dirs[direction].dr + 1)
-    } else {
-        (r % RING) * dirs.len() + direction
-    };
-    aligned + (slot * term_rows + row) * padded(stencil.width)
+    let mut first = 0;
+    dirs.iter()
+        .enumerate()
+        .map(|(d, dir)| {
+            let slots = std::array::from_fn(|r| match compact {
+                true => first + r % (dir.dr + 1),
+                false => (r % RING) * dirs.len() + d,
+            });
+            first += dir.dr + 1;
+            slots
+        })
+        .collect()
 }
 
 /// Length of a padded spring row: a front pad of [`LINE`] zeros, the row, at least
@@ -835,6 +862,7 @@ impl StencilRunner {
         let (term_rows, sums) = (K::TERM_ROWS, K::SUMS);
         assert!(K::CHANNELS <= MAX_CHANNELS && term_rows <= 3 * MAX_CHANNELS, "at most {MAX_CHANNELS} channels");
         assert!(!K::SCALED_TERMS || K::SUMS == 2, "scaled terms are gathered into two sums");
+        assert!(stencil.order.len() <= MAX_ENTRIES, "at most {MAX_ENTRIES} adjacency entries");
         let (rows, count) = blocks(stencil.width, stencil.height, rayon::current_num_threads());
         let mut block = BlockScratch::new(&stencil, term_rows, sums, !K::RING_HOLDS_STATE, rows);
         let mut pairs = Vec::new();
@@ -974,6 +1002,12 @@ impl StencilRunner {
     /// writes the other buffer, so state `k` is still intact at the barrier that ends step `k`,
     /// where every thread sees whether any of them found a break, and all stop together. The
     /// state of the last step is checked after it, in a pass of its own.
+    ///
+    /// On a grid that streams its state ([`STREAM_MIN_BYTES`]), the steps run in pairs, one
+    /// barrier a pair (`step_pair_block`; a last odd step alone): each pair reads state `k`'s
+    /// buffer and writes state `k + 2` into the other. The lead sweep checks state `k` as above,
+    /// the trail sweep state `k + 1` as it loads it; where state `k + 1` broke the bounds, every
+    /// thread steps step `k` again, alone, into the other buffer, the one the caller gets.
     ///
     /// [`Stepper::steps_within`]: super::Stepper::steps_within
     #[must_use]
@@ -2153,7 +2187,7 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
                         &scratch.springs,
                         stencil,
                         scratch.term_rows,
-                        scratch.compact_ring,
+                        &scratch.ring_slots,
                         row,
                         e.direction,
                         0,
@@ -2170,6 +2204,18 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
         }
         return;
     }
+    // Each entry's first term row (channel 0, x) in the ring, from the entry's column 0: the
+    // same for every sum, so found once a row.
+    let mut entry_at = [ZERO_ROW; MAX_ENTRIES];
+    for (at, e) in entry_at.iter_mut().zip(&stencil.order) {
+        let dir = stencil.directions[e.direction];
+        let (row, shift) = if e.end { (r.checked_sub(dir.dr), -dir.dc) } else { (Some(r), 0) };
+        if let Some(row) = row {
+            let first =
+                ring_offset(&scratch.springs, stencil, scratch.term_rows, &scratch.ring_slots, row, e.direction, 0);
+            *at = first + (LINE as isize + shift) as usize;
+        }
+    }
     for (k_sum, sum) in scratch.sums.iter_mut().enumerate() {
         let sum = &mut sum[..w];
         if stencil.order.is_empty() {
@@ -2180,20 +2226,10 @@ fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut Block
             let mut starts = [ZERO_ROW; GATHER_GROUP];
             let mut signs = [1.0; GATHER_GROUP];
             for (k, e) in group.iter().enumerate() {
-                let dir = stencil.directions[e.direction];
-                let (row, shift, channel) =
-                    if e.end { (r.checked_sub(dir.dr), -dir.dc, end_channel + term) } else { (Some(r), 0, term) };
-                if let Some(row) = row {
-                    let at = ring_offset(
-                        &scratch.springs,
-                        stencil,
-                        scratch.term_rows,
-                        scratch.compact_ring,
-                        row,
-                        e.direction,
-                        channel * 3 + axis,
-                    );
-                    starts[k] = at + (LINE as isize + shift) as usize;
+                let at = entry_at[g * GATHER_GROUP + k];
+                if at != ZERO_ROW {
+                    let channel = if e.end { end_channel + term } else { term };
+                    starts[k] = at + (channel * 3 + axis) * padded(w);
                     signs[k] = if e.end { -1.0 } else { 1.0 };
                 }
             }
@@ -2602,6 +2638,27 @@ mod tests {
         );
         let bits = |s: &System| s.particles.position.iter().map(|x| x.to_array().map(f64::to_bits)).collect::<Vec<_>>();
         assert_eq!(bits(&plain), bits(&timed));
+    }
+
+    /// Both ring layouts keep apart the spring rows the gather of a row reads (rows `r − dr`
+    /// to `r` of each direction), in slots inside the ring, across the slots' period.
+    #[test]
+    fn ring_slots_keep_every_live_spring_row_apart() {
+        let stencil = GridStencil::detect(&cloth("warp-cloth-32")).unwrap();
+        for (compact, slots) in [(false, 18), (true, 11)] {
+            let table = ring_slot_table(&stencil, compact);
+            for r in MAX_ROW_OFFSET..40 {
+                let mut live: Vec<usize> = (stencil.directions.iter().enumerate())
+                    .flat_map(|(d, dir)| (r - dir.dr..=r).map(move |q| (d, q)))
+                    .map(|(d, q)| table[d][q % SLOT_PERIOD])
+                    .collect();
+                let count = live.len();
+                live.sort_unstable();
+                live.dedup();
+                assert_eq!(live.len(), count, "row {r}, compact {compact}: a slot holds two live rows");
+                assert!(live.iter().all(|&slot| slot < slots), "row {r}, compact {compact}: {live:?}");
+            }
+        }
     }
 
     #[test]
