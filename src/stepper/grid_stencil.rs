@@ -284,7 +284,18 @@ impl StateRow {
         let [rvx, rvy, rvz] = &mut self.v;
         let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
         let (rvx, rvy, rvz) = (&mut rvx[..w], &mut rvy[..w], &mut rvz[..w]);
-        for c in 0..w {
+        // On AVX-512F, every whole chunk of eight in intrinsics (the plain loop stays scalar).
+        #[cfg(target_arch = "x86_64")]
+        let done = if std::arch::is_x86_feature_detected!("avx512f") {
+            let axes = ([&mut *rx, &mut *ry, &mut *rz], [&mut *rvx, &mut *rvy, &mut *rvz]);
+            // SAFETY: the CPU has AVX-512F.
+            unsafe { super::load_avx512::split_axes(x, v, axes.0, axes.1) }
+        } else {
+            0
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = 0;
+        for c in done..w {
             (rx[c], ry[c], rz[c]) = (x[c].x, x[c].y, x[c].z);
             (rvx[c], rvy[c], rvz[c]) = (v[c].x, v[c].y, v[c].z);
         }

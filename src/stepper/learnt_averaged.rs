@@ -440,8 +440,19 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         let [vx, vy, vz] = &mut row.v;
         let (x, y, z, vx, vy, vz) = (&mut x[..w], &mut y[..w], &mut z[..w], &mut vx[..w], &mut vy[..w], &mut vz[..w]);
         // Every particle computed, and a pinned one's state kept by selects instead of a branch
-        // per particle (measured: 2.7 % off the one-thread 128² averaged step).
-        for c in 0..w {
+        // per particle (measured: 2.7 % off the one-thread 128² averaged step); on AVX-512F, in
+        // intrinsics for all but the last `w % 8` columns.
+        #[cfg(target_arch = "x86_64")]
+        let done = if std::arch::is_x86_feature_detected!("avx512f") {
+            let (xs, vs) = ([&mut *x, &mut *y, &mut *z], [&mut *vx, &mut *vy, &mut *vz]);
+            // SAFETY: the CPU has AVX-512F.
+            unsafe { super::load_avx512::external_step(xs, vs, inv_mass, ext, g, dt) }
+        } else {
+            0
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let done = 0;
+        for c in done..w {
             let (inv, e) = (inv_mass[c], ext[c]);
             let moving = inv != 0.0;
             let kicked =

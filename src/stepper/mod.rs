@@ -24,6 +24,8 @@ pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
 #[cfg(target_arch = "x86_64")]
+mod load_avx512;
+#[cfg(target_arch = "x86_64")]
 mod scaled_gather_avx512;
 mod semi_implicit_euler;
 #[cfg(target_arch = "x86_64")]
