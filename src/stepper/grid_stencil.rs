@@ -2651,6 +2651,45 @@ mod tests {
         assert_eq!(bits(&plain), bits(&timed));
     }
 
+    /// Stepping allocates nothing: on 1 and 2 threads, row by row, whole, and in pairs of steps
+    /// (streamed), for single steps and frames (`steps`, with and without bounds). On one thread
+    /// nothing is allocated at all; on two, rayon's `broadcast` allocates once a frame, never
+    /// once a step: a frame of 64 steps makes fewer than 16 allocations.
+    #[test]
+    fn steps_allocate_nothing() {
+        use crate::alloc_count::{during, watch, watched_pool};
+        use crate::stepper::semi_implicit_euler::SpringForceRows;
+        let _counting = watch();
+        let sys = cloth("cloth-37x23");
+        let bounds = StateBounds { max_speed: 1e9, max_stretch_ratio: 1e9 };
+        for threads in [1, 2] {
+            // One pool for all modes: a pool's threads, as they end, allocate too.
+            let pool = watched_pool(threads);
+            for mode in ["rows", "whole", "pairs"] {
+                pool.install(|| {
+                    let mut s = sys.clone();
+                    let mut runner =
+                        runner_for::<SpringForceRows>(&s, crate::stepper::Strategy::Stencil).unwrap().unwrap();
+                    runner.set_whole_blocks(mode == "whole");
+                    runner.set_pairs(mode == "pairs");
+                    runner.set_streaming(mode == "pairs");
+                    let method = SpringForceRows { classes: runner.stencil().classes() };
+                    let isa = Isa::detect();
+                    runner.steps(isa, &method, &mut s, 1e-3, 4);
+                    let frame = during(|| runner.steps(isa, &method, &mut s, 1e-3, 64));
+                    let guarded = during(|| {
+                        let _ = runner.steps_within(isa, &method, &mut s, 1e-3, 64, Some(&bounds));
+                    });
+                    let single = during(|| runner.step(isa, &method, &mut s, 1e-3));
+                    let case = format!("{threads} threads, {mode}: {frame}, {guarded} and {single} allocations");
+                    let most = if threads == 1 { 0 } else { 15 };
+                    assert!(frame <= most && guarded <= most, "{case}");
+                    assert!(threads > 1 || single == 0, "{case}");
+                });
+            }
+        }
+    }
+
     /// Both ring layouts keep apart the spring rows the gather of a row reads (rows `r − dr`
     /// to `r` of each direction), in slots inside the ring, across the slots' period.
     #[test]

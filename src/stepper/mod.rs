@@ -207,3 +207,41 @@ impl std::str::FromStr for Assembly {
             .ok_or_else(|| Error::invalid("assembly", s, "expected averaged or superposed"))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::alloc_count::{during, watch};
+
+    /// After `prepare`, the fast steppers allocate nothing a step, on every strategy, on a grid
+    /// cloth and on a rope (one thread: the stencil's pairs, whole blocks and two threads are
+    /// checked in `grid_stencil`'s `steps_allocate_nothing`).
+    #[test]
+    fn fast_steppers_allocate_nothing_a_step() {
+        let _counting = watch();
+        let model = learnt_kernels::fitted_looking_model().0;
+        let pool = crate::alloc_count::watched_pool(1);
+        for name in ["cloth-37x23", "rope-10"] {
+            let sys = crate::scene::load(name).unwrap().build().unwrap();
+            for strategy in [Strategy::Auto, Strategy::Stencil, Strategy::PerSpring, Strategy::PerParticle] {
+                let steppers: [Box<dyn Stepper>; 3] = [
+                    Box::new(SemiImplicitEuler::with_strategy(strategy)),
+                    Box::new(LearntSuperposed::with_strategy(model, strategy)),
+                    Box::new(LearntAveraged::with_strategy(model, strategy)),
+                ];
+                for mut stepper in steppers {
+                    let mut s = sys.clone();
+                    if stepper.prepare(&s, 1e-3).is_err() {
+                        continue; // the stencil on a rope
+                    }
+                    pool.install(|| {
+                        stepper.steps(&mut s, 1e-3, 3);
+                        let case = format!("{name}, {strategy:?}, {}", stepper.name());
+                        assert_eq!(during(|| stepper.step(&mut s, 1e-3)), 0, "{case}: a step allocates");
+                        assert_eq!(during(|| stepper.steps(&mut s, 1e-3, 9)), 0, "{case}: a frame allocates");
+                    });
+                }
+            }
+        }
+    }
+}

@@ -310,7 +310,7 @@ impl SemiImplicitEuler {
 #[derive(Debug, Clone, Default)]
 pub struct SpringForceRows {
     /// The spring class of each stencil direction.
-    classes: Vec<kernels::SpringClass>,
+    pub(crate) classes: Vec<kernels::SpringClass>,
 }
 
 impl RowMethod for SpringForceRows {
