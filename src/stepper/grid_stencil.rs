@@ -521,8 +521,8 @@ pub struct BlockScratch {
     /// `dr + 1` rows (the gather of row `r` reads rows `r − dr` and `r`): 11 slots a full cloth
     /// instead of `RING` = 3 for every direction (18). [`step_pair_block`]'s two sweeps use it,
     /// so that both rings stay in the L2 cache (measured at 1024², one thread: the learnt steps
-    /// 7–8 % faster); a single sweep keeps the other (measured at 128²: the compact ring is
-    /// 5–7 % slower there, as the fifth session found).
+    /// 7–8 % faster). Smaller grids keep the full ring: there the compact one measured within
+    /// ±3 % of it (64²–512², one and two threads).
     compact_ring: bool,
     /// `[direction][r % SLOT_PERIOD]`: the ring slot of the springs of row `r` (see
     /// [`ring_offset`]).
