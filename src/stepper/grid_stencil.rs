@@ -514,18 +514,12 @@ pub const MAX_CHANNELS: usize = 4;
 #[derive(Debug, Default)]
 pub struct BlockScratch {
     state: [StateRow; RING],
-    /// `[slot][direction][term row][LINE + column]`, padded with zeros (see [`padded`]); with
-    /// `compact_ring`, `[direction][slot][term row][LINE + column]`.
+    /// The spring ring, `[slot][term row][LINE + column]`, padded with zeros (see [`padded`]); the
+    /// slot of each direction's row is `ring_slots`'.
     springs: Vec<f64>,
-    /// Whether the spring ring keeps, per direction `dr` rows down, the springs of its last
-    /// `dr + 1` rows (the gather of row `r` reads rows `r − dr` and `r`): 11 slots a full cloth
-    /// instead of `RING` = 3 for every direction (18). [`step_pair_block`]'s two sweeps use it,
-    /// so that both rings stay in the L2 cache (measured at 1024², one thread: the learnt steps
-    /// 7–8 % faster). Smaller grids keep the full ring: there the compact one measured within
-    /// ±3 % of it (64²–512², one and two threads).
-    compact_ring: bool,
     /// `[direction][r % SLOT_PERIOD]`: the ring slot of the springs of row `r` (see
-    /// [`ring_offset`]).
+    /// [`ring_offset`] and [`ring_slot_table`]). Full, `[r % RING][direction]`, or compact
+    /// ([`BlockScratch::set_compact_ring`]).
     ring_slots: Vec<[usize; SLOT_PERIOD]>,
     /// `[sum][axis][column]`.
     sums: Vec<Vec<f64>>,
@@ -674,7 +668,6 @@ impl Clone for BlockScratch {
         BlockScratch {
             state: std::array::from_fn(|_| StateRow::new(w)),
             springs: vec![0.0; self.springs.len()],
-            compact_ring: self.compact_ring,
             ring_slots: self.ring_slots.clone(),
             sums: vec![vec![0.0; w]; self.sums.len()],
             zeros: vec![0.0; w],
@@ -697,16 +690,15 @@ impl BlockScratch {
         let w = stencil.width;
         let state_bytes = 2 * stencil.width * stencil.height * std::mem::size_of::<[DVec3; 2]>();
         let stream = state_bytes >= STREAM_MIN_BYTES;
+        let ring_slots = ring_slot_table(stencil, false);
         BlockScratch {
             whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, rows) },
             stream,
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
             state: [StateRow::new(w), StateRow::new(w), StateRow::new(w)],
-            // One cache line of slack, so that every row can start on a line (see `ring_offset`).
-            springs: vec![0.0; RING * stencil.directions.len() * term_rows * padded(w) + LINE],
-            compact_ring: false,
-            ring_slots: ring_slot_table(stencil, false),
+            springs: vec![0.0; ring_len(&ring_slots, term_rows, w)],
+            ring_slots,
             sums: vec![vec![0.0; w]; sums * 3],
             zeros: vec![0.0; w],
             term_rows,
@@ -722,13 +714,17 @@ impl BlockScratch {
         ring_offset(&self.springs, stencil, self.term_rows, &self.ring_slots, r, direction, row)
     }
 
-    /// Reshapes the spring ring: compact ([`BlockScratch::compact_ring`]) or not.
+    /// Reshapes the spring ring: compact or not.
+    ///
+    /// A compact ring keeps, per direction `dr` rows down, the springs of its last `dr + 1`
+    /// rows (the gather of row `r` reads rows `r − dr` and `r`): 11 slots a full cloth instead
+    /// of `RING` = 3 for every direction (18). [`step_pair_block`]'s two sweeps use it, so that
+    /// both rings stay in the L2 cache (measured at 1024², one thread: the learnt steps 7–8 %
+    /// faster). Smaller grids keep the full ring: there the compact one measured within ±3 % of
+    /// it (64²–512², one and two threads).
     fn set_compact_ring(&mut self, stencil: &GridStencil, on: bool) {
-        let slots =
-            if on { stencil.directions.iter().map(|d| d.dr + 1).sum() } else { RING * stencil.directions.len() };
-        self.springs = vec![0.0; slots * self.term_rows * padded(self.width) + LINE];
-        self.compact_ring = on;
         self.ring_slots = ring_slot_table(stencil, on);
+        self.springs = vec![0.0; ring_len(&self.ring_slots, self.term_rows, self.width)];
     }
 }
 
@@ -751,6 +747,13 @@ fn ring_offset(
 /// Most adjacency entries of a stencil: two per direction, of at most 12 (`dr = 0`: `dc` = 1,
 /// 2; `dr` = 1, 2: `dc` = −2..=2).
 const MAX_ENTRIES: usize = 24;
+
+/// The length of a spring ring with these slots: one cache line of slack, so that every row
+/// can start on a line (see [`ring_offset`]), then `term_rows` padded rows a slot.
+fn ring_len(slots: &[[usize; SLOT_PERIOD]], term_rows: usize, width: usize) -> usize {
+    let count = slots.iter().flatten().max().map_or(0, |&slot| slot + 1);
+    count * term_rows * padded(width) + LINE
+}
 
 /// A period of every ring's slots: `RING` and each compact ring's `dr + 1` divide it. A
 /// constant, so that `r % SLOT_PERIOD` compiles to a multiplication: the gather looks up 60
