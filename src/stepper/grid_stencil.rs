@@ -1622,7 +1622,7 @@ impl<'a, K: RowMethod> Sweep<'a, K> {
             }
             clock.lap(CHECK);
         }
-        self.within &= wide.spring_rows(stencil, self.method, r, scratch, self.stretch2, wide.0);
+        self.within &= wide.spring_rows(stencil, self.method, r, self.own.start, scratch, self.stretch2, wide.0);
         clock.lap(SPRINGS);
     }
 
@@ -1707,7 +1707,7 @@ fn step_whole_block<K: RowMethod>(
     let loaded = halo..(end_row + MAX_ROW_OFFSET).min(h);
     wide.load_block(method, system, state, dt, loaded.start * w, loaded.len() * w, &mut whole.state);
     clock.lap(LOAD);
-    wide.spring_block(stencil, method, halo..end_row, whole, wide.0);
+    wide.spring_block(stencil, method, halo..end_row, first_row, whole, wide.0);
     clock.lap(SPRINGS);
     wide.gather_block::<K>(stencil, halo, first_row..end_row, whole, wide.0);
     clock.lap(GATHER);
@@ -1740,12 +1740,15 @@ fn load_block<K: RowMethod>(
 /// Stage 2 of a block stepped whole: the terms of the springs starting on rows `rows`, one
 /// direction at a time, each as one long row from the first row's first spring to the last
 /// row's last (zeros for rows whose springs would leave the grid). The springs that long row
-/// computes between two rows, which do not exist, get zero terms.
+/// computes between two rows, which do not exist, get zero terms. Halo rows (above
+/// `first_own`) get zeros for the directions whose springs do not reach the block, as
+/// [`spring_rows`] leaves them out.
 #[inline(always)]
 fn spring_block<K: RowMethod>(
     stencil: &GridStencil,
     method: &K,
     rows: Range<usize>,
+    first_own: usize,
     whole: &mut WholeBlock,
     wide: bool,
 ) {
@@ -1755,16 +1758,19 @@ fn spring_block<K: RowMethod>(
         let cols = dir.columns(w);
         let start = whole.plane_at(d, 0);
         let region = &mut whole.springs[start..start + planes * plane];
-        // Rows `rows.start..fit` have springs on `dir`; the rest leave the grid.
-        let fit = rows.end.min(h.saturating_sub(dir.dr)).max(rows.start);
+        // Rows `from..fit` have springs on `dir` that this block reads; those above `from`
+        // are the block above's, those from `fit` on leave the grid.
+        let from = rows.start.max(first_own.saturating_sub(dir.dr)).min(rows.end);
+        let fit = rows.end.min(h.saturating_sub(dir.dr)).max(from);
         let local = |r: usize| front + (r - rows.start) * w;
         for p in region.chunks_exact_mut(plane) {
+            p[local(rows.start)..local(from)].fill(0.0);
             p[local(fit)..local(rows.end)].fill(0.0);
         }
-        if fit == rows.start || cols.is_empty() {
+        if fit == from || cols.is_empty() {
             continue;
         }
-        let a_cols = local(rows.start) - front + cols.start..local(fit - 1) - front + cols.end;
+        let a_cols = local(from) - front + cols.start..local(fit - 1) - front + cols.end;
         let b_first = (a_cols.start + dir.dr * w).wrapping_add_signed(dir.dc);
         let n = a_cols.len();
         let mut out: [&mut [f64]; MAX_CHANNELS * 3] = Default::default();
@@ -1776,7 +1782,7 @@ fn spring_block<K: RowMethod>(
         // row's head and the last row's tail, which the long row did not reach.
         let (head, tail) = (cols.start, w - cols.end);
         for p in region.chunks_exact_mut(plane) {
-            for r in rows.start..fit {
+            for r in from..fit {
                 let row = &mut p[local(r)..][..w];
                 // At most `MAX_COL_OFFSET` each (`GridStencil::detect`): stores, not a `memset`.
                 for c in 0..MAX_COL_OFFSET {
@@ -1951,10 +1957,10 @@ macro_rules! stage {
 }
 
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, source_row: usize, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
-stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
+stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, first_own: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool));
 stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, first: usize, n: usize, block: &mut StateRow));
-stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, whole: &mut WholeBlock, wide: bool));
+stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, first_own: usize, whole: &mut WholeBlock, wide: bool));
 stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock, wide: bool));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, first: usize, state: Columns<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
@@ -2104,14 +2110,18 @@ fn update_row<K: RowMethod>(
 }
 
 /// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
-/// direction whose springs from row `r` would leave the grid). With `max_stretch_squared`
-/// (see [`StateBounds`]), returns whether every one of those springs is short enough;
-/// otherwise true.
+/// direction whose springs from row `r` would leave the grid). A halo row (above `first_own`,
+/// the block's first row) gets only the directions whose springs reach the block: the others
+/// are the block above's, and no row of this block reads them. With `max_stretch_squared`
+/// (see [`StateBounds`]), returns whether every spring it computed is short enough; otherwise
+/// true.
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn spring_rows<K: RowMethod>(
     stencil: &GridStencil,
     method: &K,
     r: usize,
+    first_own: usize,
     scratch: &mut BlockScratch,
     max_stretch_squared: Option<f64>,
     wide: bool,
@@ -2121,6 +2131,9 @@ fn spring_rows<K: RowMethod>(
     let slot = r % RING;
     let rows = scratch.term_rows;
     for (d, dir) in stencil.directions.iter().enumerate() {
+        if r + dir.dr < first_own {
+            continue;
+        }
         let cols = dir.columns(w);
         let n = cols.len();
         let start = scratch.at(stencil, r, d, 0);
