@@ -1407,6 +1407,7 @@ fn step_block<K: RowMethod>(
     bounds: Option<&StateBounds>,
 ) -> bool {
     let w = stencil.width;
+    claim_border_rows(stencil, first_row, next_x, next_v);
     if scratch.whole.as_ref().is_some_and(|whole| whole.rows * w >= next_x.len()) {
         return step_whole_block(isa, stencil, method, system, state, dt, first_row, next_x, next_v, scratch, bounds);
     }
@@ -1426,6 +1427,69 @@ fn step_block<K: RowMethod>(
     sweep.finish(scratch, &mut clock);
     clock.add_to(&mut scratch.stage_ns);
     sweep.within
+}
+
+/// Asks for the lines of the rows of `next_x` and `next_v` (rows from `first_row` on) that a
+/// neighbouring block reads: its first and last [`MAX_ROW_OFFSET`] rows, which the other core
+/// read in the step before. Their copies there are invalidated while the block computes, not
+/// when its update stores to them. A hint: it changes no result.
+fn claim_border_rows(stencil: &GridStencil, first_row: usize, next_x: &[DVec3], next_v: &[DVec3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let w = stencil.width;
+        let rows = next_x.len() / w.max(1);
+        if rows == stencil.height || !has_prefetchw() {
+            return;
+        }
+        let border = MAX_ROW_OFFSET * w;
+        for buffer in [next_x, next_v] {
+            if first_row > 0 {
+                // SAFETY: the CPU has PREFETCHW (checked above).
+                unsafe { prefetch_for_write(&buffer[..border.min(buffer.len())]) };
+            }
+            if first_row + rows < stencil.height {
+                // SAFETY: as above.
+                unsafe { prefetch_for_write(&buffer[buffer.len().saturating_sub(border)..]) };
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (stencil, first_row, next_x, next_v);
+}
+
+/// Whether the CPU has PREFETCHW (CPUID 8000_0001h, ECX bit 8), which
+/// `is_x86_feature_detected!` does not name on stable Rust.
+#[cfg(target_arch = "x86_64")]
+fn has_prefetchw() -> bool {
+    use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
+    static KNOWN: AtomicU8 = AtomicU8::new(0);
+    match KNOWN.load(Relaxed) {
+        1 => false,
+        2 => true,
+        _ => {
+            // Leaf 8000_0000h gives the highest extended leaf.
+            use std::arch::x86_64::__cpuid;
+            let has = __cpuid(0x8000_0000).eax >= 0x8000_0001 && __cpuid(0x8000_0001).ecx & (1 << 8) != 0;
+            KNOWN.store(1 + u8::from(has), Relaxed);
+            has
+        }
+    }
+}
+
+/// PREFETCHW of every cache line of `span`.
+///
+/// # Safety
+/// The CPU has PREFETCHW ([`has_prefetchw`]).
+#[cfg(target_arch = "x86_64")]
+unsafe fn prefetch_for_write(span: &[DVec3]) {
+    let bytes = std::mem::size_of_val(span);
+    let first = span.as_ptr().cast::<u8>();
+    for offset in (0..bytes).step_by(64) {
+        // SAFETY: inside `span`; a prefetch reads and writes nothing and never faults.
+        unsafe {
+            std::arch::asm!("prefetchw [{0}]", in(reg) first.add(offset), options(nostack, preserves_flags, readonly));
+        }
+    }
 }
 
 /// Two steps of a block at once, each row through memory once: rows
