@@ -2770,6 +2770,17 @@ mod tests {
         }
     }
 
+    /// The CPUID bit read for PREFETCHW is the one Linux reports as `3dnowprefetch`.
+    #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+    #[test]
+    fn prefetchw_detection_agrees_with_the_kernel() {
+        let Ok(cpuinfo) = std::fs::read_to_string("/proc/cpuinfo") else { return };
+        let Some(flags) = cpuinfo.lines().find(|l| l.starts_with("flags")) else { return };
+        let kernel = flags.split_whitespace().any(|f| f == "3dnowprefetch");
+        assert_eq!(has_prefetchw(), kernel, "CPUID 8000_0001h ECX bit 8 against /proc/cpuinfo");
+        assert_eq!(has_prefetchw(), kernel, "the cached answer");
+    }
+
     /// Both ring layouts keep apart the spring rows the gather of a row reads (rows `r − dr`
     /// to `r` of each direction), in slots inside the ring, across the slots' period.
     #[test]
