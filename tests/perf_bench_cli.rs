@@ -70,20 +70,20 @@ fn stages_show_where_the_step_goes() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
     let table = text.split("stages:").nth(1).unwrap_or_else(|| panic!("no stage table:\n{text}"));
-    for name in ["load", "springs", "gather", "update", "check", "msm-semi-implicit", "learnt-superposed"] {
+    for name in ["load", "springs", "gather", "update", "check", "wait", "msm-semi-implicit", "learnt-superposed"] {
         assert!(table.contains(name), "{name} missing:\n{table}");
     }
-    // The learnt step's excess over the reference, stage by stage: one row, six fractions that
-    // add up to its total.
+    // The learnt step's excess over the reference, stage by stage: one row, six fractions (the
+    // five stages and the barrier's wait) that add up to its total.
     let excess = text.split("over the reference:").nth(1).unwrap_or_else(|| panic!("no excess table:\n{text}"));
     let rows: Vec<&str> = excess.lines().filter(|l| l.starts_with("warp-cloth-32")).collect();
     assert_eq!(rows.len(), 1, "{excess}");
     let fields: Vec<&str> = rows[0].split_whitespace().collect();
     assert_eq!(fields[1], "learnt-superposed");
     let x: Vec<f64> = fields[3..].iter().map(|f| f.parse().unwrap_or_else(|_| panic!("{f} in {}", rows[0]))).collect();
-    assert_eq!(x.len(), 6);
+    assert_eq!(x.len(), 7);
     assert!(
-        (x[..5].iter().sum::<f64>() - x[5]).abs() <= 0.004,
+        (x[..6].iter().sum::<f64>() - x[6]).abs() <= 0.004,
         "stages add up to the total (each printed to 0.001): {x:?}"
     );
     let out = quick_warp_cloth_32("1", &["--stages", "--json"]);
@@ -91,7 +91,7 @@ fn stages_show_where_the_step_goes() {
     for line in text.lines() {
         let v: serde_json::Value = serde_json::from_str(line).unwrap();
         let st = &v["stage_ms_per_step"];
-        for key in ["load", "springs", "gather", "update", "check"] {
+        for key in ["load", "springs", "gather", "update", "check", "wait"] {
             assert!(st[key].as_f64().is_some_and(|ms| ms >= 0.0), "{key} in {v}");
         }
     }

@@ -51,9 +51,10 @@ pub struct Args {
     /// bounds no state reaches, so the times include the check
     #[arg(long)]
     guarded: bool,
-    /// Also time each stage of a stencil step (load, springs, gather, update, check) in one
-    /// more sample, and print where the step's time goes, and where each learnt step's extra
-    /// time over the reference goes (`stage_ms_per_step` in --json)
+    /// Also time each stage of a stencil step (load, springs, gather, update, check, and the
+    /// threads' wait at the barrier between steps) in one more sample, and print where the
+    /// step's time goes, and where each learnt step's extra time over the reference goes
+    /// (`stage_ms_per_step` in --json)
     #[arg(long)]
     stages: bool,
 }
@@ -250,20 +251,20 @@ impl Table {
 }
 
 /// Where each step's time goes: the CPU time per step of each stage, summed over the
-/// threads, and its share.
+/// threads, and its share; `wait` is the threads' time at the barrier between steps.
 fn print_stages(results: &[bench::CaseResult]) {
     println!();
-    println!("stages: CPU ms per step over all threads (share of the stages' sum)");
+    println!("stages: CPU ms per step over all threads (share of the stages' sum; wait: at the barrier between steps)");
     println!(
-        "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15}",
-        "scene", "method", "thr", "load", "springs", "gather", "update", "check"
+        "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15}",
+        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "wait"
     );
     for r in results {
         let Some(st) = r.stage_ms_per_step else { continue };
         let total = st.total().max(f64::MIN_POSITIVE);
         let cell = |ms: f64| format!("{ms:.4} ({:>4.1}%)", 100.0 * ms / total);
         println!(
-            "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15}",
+            "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15}",
             r.scene,
             r.method.name(),
             r.threads,
@@ -271,7 +272,8 @@ fn print_stages(results: &[bench::CaseResult]) {
             cell(st.springs),
             cell(st.gather),
             cell(st.update),
-            cell(st.check)
+            cell(st.check),
+            cell(st.wait)
         );
     }
 }
@@ -296,12 +298,12 @@ fn print_stage_excess(results: &[bench::CaseResult]) {
     println!();
     println!("over the reference: each stage minus msm-semi-implicit's, as a fraction of its step");
     println!(
-        "{:<17} {:<22} {:>3} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "total"
+        "{:<17} {:<22} {:>3} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "wait", "total"
     );
     for (r, x) in rows {
         println!(
-            "{:<17} {:<22} {:>3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3}",
+            "{:<17} {:<22} {:>3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3}",
             r.scene,
             r.method.name(),
             r.threads,
@@ -310,6 +312,7 @@ fn print_stage_excess(results: &[bench::CaseResult]) {
             x.gather,
             x.update,
             x.check,
+            x.wait,
             x.total()
         );
     }

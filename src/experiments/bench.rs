@@ -263,6 +263,8 @@ pub struct StageMs {
     pub update: f64,
     /// The divergence bounds' checks (with `guarded`).
     pub check: f64,
+    /// The threads' waits at the barrier between steps (zero on one thread).
+    pub wait: f64,
 }
 
 impl StageMs {
@@ -274,13 +276,14 @@ impl StageMs {
             gather: ms(t.gather),
             update: ms(t.update),
             check: ms(t.check),
+            wait: ms(t.wait),
         }
     }
 
-    /// The sum of the stages, ms.
+    /// The sum of the stages and the waits, ms.
     #[must_use]
     pub fn total(&self) -> f64 {
-        self.load + self.springs + self.gather + self.update + self.check
+        self.load + self.springs + self.gather + self.update + self.check + self.wait
     }
 
     /// Each stage's time over `reference`'s same stage, as a fraction of `reference`'s whole
@@ -296,6 +299,7 @@ impl StageMs {
             gather: over(self.gather, reference.gather),
             update: over(self.update, reference.update),
             check: over(self.check, reference.check),
+            wait: over(self.wait, reference.wait),
         }
     }
 }
@@ -436,6 +440,7 @@ impl CaseResult {
                 gather: stage(|s| s.gather)?,
                 update: stage(|s| s.update)?,
                 check: stage(|s| s.check)?,
+                wait: stage(|s| s.wait)?,
             })
         })();
         Some(CaseResult {
@@ -605,10 +610,10 @@ pub fn sqrt_div_seconds(repeats: usize) -> f64 {
 mod tests {
     #[test]
     fn excess_over_the_reference_is_each_stage_over_its_step() {
-        let reference = StageMs { load: 1.0, springs: 1.0, gather: 1.0, update: 1.0, check: 0.0 };
-        let learnt = StageMs { load: 1.0, springs: 2.0, gather: 3.0, update: 0.5, check: 0.0 };
+        let reference = StageMs { load: 1.0, springs: 1.0, gather: 1.0, update: 0.5, check: 0.0, wait: 0.5 };
+        let learnt = StageMs { load: 1.0, springs: 2.0, gather: 3.0, update: 0.0, check: 0.0, wait: 0.5 };
         let x = learnt.excess_over(&reference);
-        assert_eq!(x, StageMs { load: 0.0, springs: 0.25, gather: 0.5, update: -0.125, check: 0.0 });
+        assert_eq!(x, StageMs { load: 0.0, springs: 0.25, gather: 0.5, update: -0.125, check: 0.0, wait: 0.0 });
         assert!((x.total() - (learnt.total() / reference.total() - 1.0)).abs() < 1e-15);
     }
 
@@ -665,8 +670,21 @@ mod tests {
             if let Some(st) = r.stage_ms_per_step {
                 assert!(st.springs > 0.0 && st.gather > 0.0 && st.update > 0.0 && st.check > 0.0, "{method}: {st:?}");
                 assert!(st.total() < 10.0 * r.ms_per_step, "{method}: {st:?} for {} ms a step", r.ms_per_step);
+                assert_eq!(st.wait, 0.0, "{method}: one thread, one block, no barrier to wait at");
             }
         }
+    }
+
+    /// On two threads a grid of two blocks meets at a barrier every step, and `--stages`
+    /// records the time spent there (whatever it is: only that it is recorded).
+    #[test]
+    fn two_threads_record_their_waits_at_the_barrier() {
+        let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: true, rounds: 1 };
+        let case = Case { scene: "cloth-32x32".into(), method: Method::MsmSemiImplicit, threads: 2 };
+        let r = run_case(&case, &timing).unwrap();
+        let st = r.stage_ms_per_step.expect("a stencil step has stages");
+        assert!(st.wait > 0.0 && st.wait.is_finite(), "{st:?}");
+        assert!(st.total() > st.wait, "{st:?}");
     }
 
     #[test]
@@ -710,6 +728,7 @@ mod tests {
                 gather,
                 update: 0.5,
                 check: 0.0,
+                wait: 0.0,
             }),
         }
     }

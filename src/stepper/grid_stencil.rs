@@ -786,12 +786,13 @@ fn padded(width: usize) -> usize {
 }
 
 /// The stages of [`step_block`] that [`StageTimes`] times, in its order.
-const STAGES: usize = 5;
+const STAGES: usize = 6;
 const LOAD: usize = 0;
 const SPRINGS: usize = 1;
 const GATHER: usize = 2;
 const UPDATE: usize = 3;
 const CHECK: usize = 4;
+const WAIT: usize = 5;
 
 /// Time spent in each stage of the stencil's steps since [`StencilRunner::time_stages`]
 /// turned timing on, summed over the blocks (so over the threads: CPU time, not wall time).
@@ -810,18 +811,28 @@ pub struct StageTimes {
     /// The divergence bounds' checks outside the spring stage: the particles, the last state's
     /// pass, and for the averaged assembly its copy of the rows and their springs, s.
     pub check: f64,
+    /// The threads' waits at the barrier that ends each step (or pair of steps), for the
+    /// other threads and for the barrier itself, s; zero where one block runs the grid.
+    pub wait: f64,
 }
 
 impl StageTimes {
     fn from_ns(ns: [u64; STAGES]) -> Self {
         let s = |k: usize| ns[k] as f64 * 1e-9;
-        StageTimes { load: s(LOAD), springs: s(SPRINGS), gather: s(GATHER), update: s(UPDATE), check: s(CHECK) }
+        StageTimes {
+            load: s(LOAD),
+            springs: s(SPRINGS),
+            gather: s(GATHER),
+            update: s(UPDATE),
+            check: s(CHECK),
+            wait: s(WAIT),
+        }
     }
 
-    /// The sum of the stages, s.
+    /// The sum of the stages and the waits, s.
     #[must_use]
     pub fn total(&self) -> f64 {
-        self.load + self.springs + self.gather + self.update + self.check
+        self.load + self.springs + self.gather + self.update + self.check + self.wait
     }
 }
 
@@ -846,7 +857,12 @@ impl StageClock {
         }
     }
 
+    /// Adds the laps to `total` (nothing when untimed: no store to the block's scratch, which
+    /// may share a cache line with the next block's).
     fn add_to(&self, total: &mut [u64; STAGES]) {
+        if self.last.is_none() {
+            return;
+        }
         for (t, ns) in total.iter_mut().zip(self.ns) {
             *t += ns;
         }
@@ -1122,7 +1138,7 @@ impl StencilRunner {
                         if !fused_next {
                             broken.fetch_min(k, Relaxed);
                         }
-                        barrier.wait();
+                        wait_timed(&barrier, scratch);
                         let first_broken = broken.load(Relaxed);
                         if first_broken == k {
                             // State `k + 1` broke the bounds, and was only handed on between the
@@ -1138,7 +1154,7 @@ impl StencilRunner {
                     } else {
                         let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, bounds);
                         judge(k, b, fused, scratch);
-                        barrier.wait();
+                        wait_timed(&barrier, scratch);
                         // Every thread judged state `k` before this barrier, so all threads
                         // agree; a break in a later state (a thread ahead) waits for the next
                         // barrier.
@@ -1182,6 +1198,15 @@ impl StencilRunner {
     pub fn steps<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64, n: usize) {
         let _all_ran = self.steps_within(isa, method, system, dt, n, None);
     }
+}
+
+/// `barrier`'s wait, charged to the block's [`WAIT`] stage where it is timed and another thread
+/// takes part.
+fn wait_timed(barrier: &SpinBarrier, scratch: &mut BlockScratch) {
+    let mut clock = StageClock::start(scratch.timing && barrier.threads > 1);
+    barrier.wait();
+    clock.lap(WAIT);
+    clock.add_to(&mut scratch.stage_ns);
 }
 
 /// The state buffer that holds state `s` (the state after `s` steps) in
