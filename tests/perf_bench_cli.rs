@@ -97,6 +97,30 @@ fn stages_show_where_the_step_goes() {
     }
 }
 
+/// On two threads `--stages` also lists each block's stages, one row per block and thread
+/// (`block_stage_ms_per_step` in JSON); on one thread, one block, no such table.
+#[test]
+fn stages_of_two_threads_show_each_block() {
+    let out = quick_warp_cloth_32("2", &["--stages"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let table = text.split("per block:").nth(1).unwrap_or_else(|| panic!("no per-block table:\n{text}"));
+    let table = table.split("\n\n").next().unwrap_or_default();
+    let rows: Vec<Vec<&str>> =
+        table.lines().filter(|l| l.starts_with("warp-cloth-32")).map(|l| l.split_whitespace().collect()).collect();
+    assert_eq!(rows.len(), 4, "two methods, two blocks each:\n{table}");
+    assert_eq!(rows.iter().map(|r| r[3]).collect::<Vec<_>>(), ["0", "1", "0", "1"], "{table}");
+    let out = quick_warp_cloth_32("2", &["--stages", "--json"]);
+    for line in String::from_utf8(out.stdout).unwrap().lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let blocks = v["block_stage_ms_per_step"].as_array().unwrap_or_else(|| panic!("no blocks in {v}"));
+        assert_eq!(blocks.len(), 2, "{v}");
+        assert!(blocks.iter().all(|b| b["wait"].as_f64().is_some_and(|ms| ms >= 0.0)), "{v}");
+    }
+    let one = String::from_utf8(quick_warp_cloth_32("1", &["--stages"]).stdout).unwrap();
+    assert!(!one.contains("per block:"), "{one}");
+}
+
 #[test]
 fn bad_flags_name_the_value() {
     let out = bench(&["--quick", "--threads", "0"]);

@@ -53,8 +53,9 @@ pub struct Args {
     guarded: bool,
     /// Also time each stage of a stencil step (load, springs, gather, update, check, and the
     /// threads' wait at the barrier between steps) in one more sample, and print where the
-    /// step's time goes, and where each learnt step's extra time over the reference goes
-    /// (`stage_ms_per_step` in --json)
+    /// step's time goes, block by block where several threads step it, and where each learnt
+    /// step's extra time over the reference goes (`stage_ms_per_step` and
+    /// `block_stage_ms_per_step` in --json)
     #[arg(long)]
     stages: bool,
 }
@@ -186,6 +187,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let staged = table.staged;
     if !staged.is_empty() {
         print_stages(&staged);
+        print_block_stages(&staged);
         print_stage_excess(&staged);
     }
     Ok(())
@@ -275,6 +277,39 @@ fn print_stages(results: &[bench::CaseResult]) {
             cell(st.check),
             cell(st.wait)
         );
+    }
+}
+
+/// The stages of each block, one per thread, where more than one block steps the grid: how
+/// evenly the threads share a step, and what each waits at the barrier.
+fn print_block_stages(results: &[bench::CaseResult]) {
+    let split: Vec<_> = results.iter().filter(|r| r.block_stage_ms_per_step.len() > 1).collect();
+    if split.is_empty() {
+        return;
+    }
+    println!();
+    println!("per block: CPU ms per step of the thread that steps each block");
+    println!(
+        "{:<17} {:<22} {:>3} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "scene", "method", "thr", "block", "load", "springs", "gather", "update", "check", "wait", "total"
+    );
+    for r in split {
+        for (b, st) in r.block_stage_ms_per_step.iter().enumerate() {
+            println!(
+                "{:<17} {:<22} {:>3} {:>5} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4}",
+                r.scene,
+                r.method.name(),
+                r.threads,
+                b,
+                st.load,
+                st.springs,
+                st.gather,
+                st.update,
+                st.check,
+                st.wait,
+                st.total()
+            );
+        }
     }
 }
 

@@ -247,6 +247,10 @@ pub struct CaseResult {
     /// each stage's median over the rounds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stage_ms_per_step: Option<StageMs>,
+    /// [`CaseResult::stage_ms_per_step`] block by block, one per thread that steps a block
+    /// (empty when not asked for); over several rounds, each block's stages' medians.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub block_stage_ms_per_step: Vec<StageMs>,
 }
 
 /// CPU time per step in each stage of a stencil step ([`StageTimes`] over the steps, summed
@@ -277,6 +281,19 @@ impl StageMs {
             update: ms(t.update),
             check: ms(t.check),
             wait: ms(t.wait),
+        }
+    }
+
+    /// Each stage's median over `rounds` (not empty).
+    fn median_of(rounds: &[StageMs]) -> StageMs {
+        let stage = |pick: fn(&StageMs) -> f64| median(&rounds.iter().map(pick).collect::<Vec<_>>());
+        StageMs {
+            load: stage(|s| s.load),
+            springs: stage(|s| s.springs),
+            gather: stage(|s| s.gather),
+            update: stage(|s| s.update),
+            check: stage(|s| s.check),
+            wait: stage(|s| s.wait),
         }
     }
 
@@ -345,8 +362,8 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     let mut stepper = case.method.stepper(&spec, &system)?;
     let pool = thread_pool(case.threads)?;
     let dt = spec.dt;
-    type Timed = (Vec<f64>, usize, Option<&'static str>, Option<StageMs>);
-    let (samples, steps_per_sample, strategy, stages) = pool.install(|| -> Result<Timed> {
+    type Timed = (Vec<f64>, usize, Option<&'static str>, Option<StageMs>, Vec<StageMs>);
+    let (samples, steps_per_sample, strategy, stages, block_stages) = pool.install(|| -> Result<Timed> {
         stepper.prepare(&system, dt)?;
         let strategy = stepper.strategy().map(|s| s.name());
         // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
@@ -377,15 +394,17 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
             }
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }
-        let mut stages = None;
+        let (mut stages, mut block_stages) = (None, Vec::new());
         if timing.stages && stepper.time_stages(true) {
             for _ in 0..frames_per_sample {
                 frame(&mut stepper, &mut system);
             }
             stages = stepper.stage_times().map(|t| StageMs::per_step(t, steps_per_sample));
+            block_stages =
+                stepper.block_stage_times().into_iter().map(|t| StageMs::per_step(t, steps_per_sample)).collect();
             stepper.time_stages(false);
         }
-        Ok((samples, steps_per_sample, strategy, stages))
+        Ok((samples, steps_per_sample, strategy, stages, block_stages))
     })?;
     let ps = &system.particles;
     let finite = ps.position.iter().chain(&ps.velocity).all(|x| x.is_finite());
@@ -412,6 +431,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         strategy,
         guarded: timing.guarded,
         stage_ms_per_step: stages,
+        block_stage_ms_per_step: block_stages,
     })
 }
 
@@ -429,20 +449,15 @@ impl CaseResult {
         }
         let samples: Vec<f64> = rounds.iter().flat_map(|r| r.sample_ms_per_step.iter().copied()).collect();
         let ms = median(&samples);
-        let stage = |pick: fn(&StageMs) -> f64| -> Option<f64> {
-            let values: Option<Vec<f64>> = rounds.iter().map(|r| r.stage_ms_per_step.as_ref().map(pick)).collect();
-            values.map(|v| median(&v))
+        let stage_ms_per_step =
+            rounds.iter().map(|r| r.stage_ms_per_step).collect::<Option<Vec<_>>>().map(|v| StageMs::median_of(&v));
+        let blocks = first.block_stage_ms_per_step.len();
+        let block_stage_ms_per_step = if rounds.iter().all(|r| r.block_stage_ms_per_step.len() == blocks) {
+            let of_block = |b: usize| rounds.iter().map(|r| r.block_stage_ms_per_step[b]).collect::<Vec<_>>();
+            (0..blocks).map(|b| StageMs::median_of(&of_block(b))).collect()
+        } else {
+            Vec::new()
         };
-        let stage_ms_per_step = (|| {
-            Some(StageMs {
-                load: stage(|s| s.load)?,
-                springs: stage(|s| s.springs)?,
-                gather: stage(|s| s.gather)?,
-                update: stage(|s| s.update)?,
-                check: stage(|s| s.check)?,
-                wait: stage(|s| s.wait)?,
-            })
-        })();
         Some(CaseResult {
             ms_per_step: ms,
             ms_per_frame: ms * first.substeps as f64,
@@ -456,6 +471,7 @@ impl CaseResult {
             round_ms_per_step: rounds.iter().flat_map(|r| r.round_ms_per_step.iter().copied()).collect(),
             finite: rounds.iter().all(|r| r.finite),
             stage_ms_per_step,
+            block_stage_ms_per_step,
             ..first.clone()
         })
     }
@@ -667,6 +683,7 @@ mod tests {
             // The stencil's steps have stages; the other strategies' steps do not.
             let stencil = r.strategy == Some("stencil");
             assert_eq!(r.stage_ms_per_step.is_some(), stencil, "{method}: {:?}", r.strategy);
+            assert_eq!(r.block_stage_ms_per_step.len(), usize::from(stencil), "{method}: one thread, one block");
             if let Some(st) = r.stage_ms_per_step {
                 assert!(st.springs > 0.0 && st.gather > 0.0 && st.update > 0.0 && st.check > 0.0, "{method}: {st:?}");
                 assert!(st.total() < 10.0 * r.ms_per_step, "{method}: {st:?} for {} ms a step", r.ms_per_step);
@@ -685,6 +702,17 @@ mod tests {
         let st = r.stage_ms_per_step.expect("a stencil step has stages");
         assert!(st.wait > 0.0 && st.wait.is_finite(), "{st:?}");
         assert!(st.total() > st.wait, "{st:?}");
+        // Block by block, one per thread: together, the stages above.
+        assert_eq!(r.block_stage_ms_per_step.len(), 2);
+        let (a, b) = (r.block_stage_ms_per_step[0], r.block_stage_ms_per_step[1]);
+        let near = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
+        for (pick, name) in [
+            (StageMs::total as fn(&StageMs) -> f64, "total"),
+            (|s: &StageMs| s.springs, "springs"),
+            (|s: &StageMs| s.wait, "wait"),
+        ] {
+            assert!(near(pick(&a) + pick(&b), pick(&st)), "{name}: {a:?} + {b:?} against {st:?}");
+        }
     }
 
     #[test]
@@ -730,6 +758,7 @@ mod tests {
                 check: 0.0,
                 wait: 0.0,
             }),
+            block_stage_ms_per_step: Vec::new(),
         }
     }
 

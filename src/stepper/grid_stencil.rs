@@ -963,7 +963,7 @@ impl StencilRunner {
         }
     }
 
-    /// The stage times since timing was turned on.
+    /// The stage times since timing was turned on, summed over the blocks.
     #[must_use]
     pub fn stage_times(&self) -> StageTimes {
         let mut ns = [0; STAGES];
@@ -973,6 +973,24 @@ impl StencilRunner {
             }
         }
         StageTimes::from_ns(ns)
+    }
+
+    /// The stage times since timing was turned on, block by block (block `b` runs on thread
+    /// `b`; a block's lead sweeps, where it steps in pairs, are its own): their sum is
+    /// [`StencilRunner::stage_times`].
+    #[must_use]
+    pub fn block_stage_times(&self) -> Vec<StageTimes> {
+        (0..self.blocks.len())
+            .map(|b| {
+                let mut ns = self.blocks[b].stage_ns;
+                if let Some(pair) = self.pairs.get(b) {
+                    for (t, lead) in ns.iter_mut().zip(pair.lead.stage_ns) {
+                        *t += lead;
+                    }
+                }
+                StageTimes::from_ns(ns)
+            })
+            .collect()
     }
 
     /// The stencil.

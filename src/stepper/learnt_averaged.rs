@@ -277,6 +277,10 @@ impl<M: SpringModel> Stepper for LearntAveraged<M> {
         self.stencil.as_ref().map(|st| &st.runner).map(StencilRunner::stage_times)
     }
 
+    fn block_stage_times(&self) -> Vec<StageTimes> {
+        self.stencil.as_ref().map(|st| st.runner.block_stage_times()).unwrap_or_default()
+    }
+
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
         crate::learning::check_dt(self.model.frame().dt, dt)?;
         self.prepare_layout(system)

@@ -268,6 +268,10 @@ impl<M: SpringModel> Stepper for LearntSuperposed<M> {
         self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
     }
 
+    fn block_stage_times(&self) -> Vec<StageTimes> {
+        self.stencil.as_ref().map(|(runner, _)| runner.block_stage_times()).unwrap_or_default()
+    }
+
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
         crate::learning::check_dt(self.model.frame().dt, dt)?;
         self.prepare_layout(system)

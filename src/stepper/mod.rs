@@ -92,6 +92,12 @@ pub trait Stepper: Send {
     fn stage_times(&self) -> Option<StageTimes> {
         None
     }
+
+    /// [`Stepper::stage_times`] block by block, one per thread that steps a block; empty where
+    /// the step has no stages.
+    fn block_stage_times(&self) -> Vec<StageTimes> {
+        Vec::new()
+    }
 }
 
 /// [`Stepper::steps_within`] as `n` calls of [`Stepper::step`], each followed by

@@ -215,6 +215,10 @@ impl Stepper for SemiImplicitEuler {
         self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
     }
 
+    fn block_stage_times(&self) -> Vec<StageTimes> {
+        self.stencil.as_ref().map(|(runner, _)| runner.block_stage_times()).unwrap_or_default()
+    }
+
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
         super::check_dt(dt)?;
         self.prepare_layout(system)
