@@ -252,31 +252,35 @@ impl Table {
     }
 }
 
+/// A line of a stage table: `case` (scene, method, threads, already laid out), then each of
+/// `cells` right-aligned in `width` columns.
+fn stage_line(case: &str, cells: impl IntoIterator<Item = String>, width: usize) -> String {
+    cells.into_iter().fold(case.to_string(), |line, cell| format!("{line} {cell:>width$}"))
+}
+
+/// A case's scene, method and threads, laid out for a stage table.
+fn case_columns(r: &bench::CaseResult) -> String {
+    format!("{:<17} {:<22} {:>3}", r.scene, r.method.name(), r.threads)
+}
+
+/// The heading of a stage table: `first` (the case's columns and any of the table's own), then
+/// the stages' names and `last`.
+fn stage_heading(first: &str, last: Option<&str>, width: usize) -> String {
+    let names = bench::StageMs::NAMES.iter().chain(last.as_slice()).map(|n| n.to_string());
+    stage_line(&format!("{:<17} {:<22} {:>3}{first}", "scene", "method", "thr"), names, width)
+}
+
 /// Where each step's time goes: the CPU time per step of each stage, summed over the
 /// threads, and its share; `wait` is the threads' time at the barrier between steps.
 fn print_stages(results: &[bench::CaseResult]) {
     println!();
     println!("stages: CPU ms per step over all threads (share of the stages' sum; wait: at the barrier between steps)");
-    println!(
-        "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15}",
-        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "wait"
-    );
+    println!("{}", stage_heading("", None, 15));
     for r in results {
         let Some(st) = r.stage_ms_per_step else { continue };
         let total = st.total().max(f64::MIN_POSITIVE);
-        let cell = |ms: f64| format!("{ms:.4} ({:>4.1}%)", 100.0 * ms / total);
-        println!(
-            "{:<17} {:<22} {:>3} {:>15} {:>15} {:>15} {:>15} {:>15} {:>15}",
-            r.scene,
-            r.method.name(),
-            r.threads,
-            cell(st.load),
-            cell(st.springs),
-            cell(st.gather),
-            cell(st.update),
-            cell(st.check),
-            cell(st.wait)
-        );
+        let cells = st.values().map(|ms| format!("{ms:.4} ({:>4.1}%)", 100.0 * ms / total));
+        println!("{}", stage_line(&case_columns(r), cells, 15));
     }
 }
 
@@ -289,26 +293,11 @@ fn print_block_stages(results: &[bench::CaseResult]) {
     }
     println!();
     println!("per block: CPU ms per step of the thread that steps each block");
-    println!(
-        "{:<17} {:<22} {:>3} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "scene", "method", "thr", "block", "load", "springs", "gather", "update", "check", "wait", "total"
-    );
+    println!("{}", stage_heading(&format!(" {:>5}", "block"), Some("total"), 8));
     for r in split {
         for (b, st) in r.block_stage_ms_per_step.iter().enumerate() {
-            println!(
-                "{:<17} {:<22} {:>3} {:>5} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4} {:>8.4}",
-                r.scene,
-                r.method.name(),
-                r.threads,
-                b,
-                st.load,
-                st.springs,
-                st.gather,
-                st.update,
-                st.check,
-                st.wait,
-                st.total()
-            );
+            let cells = st.values().into_iter().chain([st.total()]).map(|ms| format!("{ms:.4}"));
+            println!("{}", stage_line(&format!("{} {b:>5}", case_columns(r)), cells, 8));
         }
     }
 }
@@ -332,23 +321,9 @@ fn print_stage_excess(results: &[bench::CaseResult]) {
     }
     println!();
     println!("over the reference: each stage minus msm-semi-implicit's, as a fraction of its step");
-    println!(
-        "{:<17} {:<22} {:>3} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "scene", "method", "thr", "load", "springs", "gather", "update", "check", "wait", "total"
-    );
+    println!("{}", stage_heading("", Some("total"), 8));
     for (r, x) in rows {
-        println!(
-            "{:<17} {:<22} {:>3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3} {:>+8.3}",
-            r.scene,
-            r.method.name(),
-            r.threads,
-            x.load,
-            x.springs,
-            x.gather,
-            x.update,
-            x.check,
-            x.wait,
-            x.total()
-        );
+        let cells = x.values().into_iter().chain([x.total()]).map(|f| format!("{f:+.3}"));
+        println!("{}", stage_line(&case_columns(r), cells, 8));
     }
 }

@@ -284,6 +284,15 @@ impl StageMs {
         }
     }
 
+    /// The stages' names, in the order of [`StageMs::values`].
+    pub const NAMES: [&'static str; 6] = ["load", "springs", "gather", "update", "check", "wait"];
+
+    /// The stages' times, in the order of [`StageMs::NAMES`].
+    #[must_use]
+    pub fn values(&self) -> [f64; 6] {
+        [self.load, self.springs, self.gather, self.update, self.check, self.wait]
+    }
+
     /// Each stage's median over `rounds` (not empty).
     fn median_of(rounds: &[StageMs]) -> StageMs {
         let stage = |pick: fn(&StageMs) -> f64| median(&rounds.iter().map(pick).collect::<Vec<_>>());
