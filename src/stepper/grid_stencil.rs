@@ -74,6 +74,13 @@ pub const MIN_BLOCK_ROWS: usize = 8;
 /// microseconds) still pays for its thread: on warp-cloth-32, two blocks on two threads
 /// measured 1.4× faster than one.
 pub const MIN_BLOCK_PARTICLES: usize = 512;
+/// Largest block of particles that [`StencilRunner::steps_within`] steps without a barrier
+/// between the steps, handing its border rows to its neighbours as soon as it has written them
+/// (blocks stepped whole only). Measured on this machine (two threads, interleaved runs): on
+/// `warp-cloth-32` (blocks of 512) the reference's step fell from 0.0102 to 0.0096 ms; on 48² and
+/// 64² (blocks of 1152 and 2048) no step was faster, and the superposed one 3–4 % slower, so
+/// those keep the barrier.
+pub const HAND_OFF_MAX_BLOCK_PARTICLES: usize = 1024;
 /// Smallest block of particles for which a single [`StencilRunner::step`] runs its blocks on
 /// rayon: a step wakes the pool's threads, which costs more than a smaller block's work
 /// (measured on warp-cloth-32); below it the step runs the whole grid as one block.
@@ -880,6 +887,10 @@ pub struct StencilRunner {
     /// Each block's lead sweep, where [`StencilRunner::steps`] steps two at a time
     /// ([`step_pair_block`]; a grid that streams its state); empty otherwise.
     pairs: Vec<PairScratch>,
+    /// Each block's progress, where the blocks hand off instead of meeting at a barrier.
+    progress: Vec<BlockProgress>,
+    /// Largest block that hands off ([`HAND_OFF_MAX_BLOCK_PARTICLES`]).
+    hand_off_max_particles: usize,
     next_position: Vec<DVec3>,
     next_velocity: Vec<DVec3>,
 }
@@ -903,6 +914,8 @@ impl StencilRunner {
         StencilRunner {
             blocks: vec![block; count],
             pairs,
+            progress: vec![BlockProgress::default(); count],
+            hand_off_max_particles: HAND_OFF_MAX_BLOCK_PARTICLES,
             block_rows: rows,
             springs: system.springs.len(),
             next_position: vec![DVec3::ZERO; system.len()],
@@ -948,6 +961,13 @@ impl StencilRunner {
             let (term_rows, sums) = (block.term_rows, block.sums.len() / 3);
             block.whole = on.then(|| WholeBlock::new(stencil, term_rows, sums, rows));
         }
+    }
+
+    /// Lets blocks stepped whole hand off in [`StencilRunner::steps_within`] instead of meeting at
+    /// a barrier, whatever their size, or never (tests: both give the same bits).
+    #[cfg(test)]
+    pub(crate) fn set_hand_off(&mut self, on: bool) {
+        self.hand_off_max_particles = if on { usize::MAX } else { 0 };
     }
 
     /// Whether the blocks are stepped whole ([`WHOLE_BLOCK_MAX_BYTES`]).
@@ -1045,6 +1065,14 @@ impl StencilRunner {
     /// on a virtual machine costs as much as a small grid's step; threads that spin between
     /// steps are ready at once.
     ///
+    /// Small blocks stepped whole ([`HAND_OFF_MAX_BLOCK_PARTICLES`]) meet at no barrier: each
+    /// step writes the block's border rows first (the [`MAX_ROW_OFFSET`] rows a neighbour reads),
+    /// hands them off, and then writes its other rows, while a neighbour may already start its
+    /// next step; a block waits only for its neighbours to hand off the state it reads (which
+    /// also means they have read the buffer it writes). A step's jitter on one core is then
+    /// absorbed instead of making the other wait at every step. With bounds, every block also
+    /// waits for all of them to have judged state `k − 1` before step `k` writes over it.
+    ///
     /// The check needs no barrier of its own. In step `k` each thread checks its rows of the
     /// state the step reads (state `k`, which step `k − 1` wrote), as it loads them. The step
     /// writes the other buffer, so state `k` is still intact at the barrier that ends step `k`,
@@ -1079,7 +1107,7 @@ impl StencilRunner {
             for k in 0..n {
                 self.step(isa, method, system, dt);
                 let all_rows = 0..self.stencil.height;
-                if bounds.is_some_and(|b| !wide.rows_within(&self.stencil, b, State::of(system), all_rows)) {
+                if bounds.is_some_and(|b| !wide.rows_within(&self.stencil, b, State::of(system), 0, all_rows)) {
                     return Some(k);
                 }
             }
@@ -1094,34 +1122,43 @@ impl StencilRunner {
         // The first step whose state broke the bounds (`usize::MAX`: none yet).
         let broken = AtomicUsize::new(usize::MAX);
         let pairs = !self.pairs.is_empty();
+        let hand_off = !pairs
+            && count > 1
+            && self.block_rows * self.stencil.width <= self.hand_off_max_particles
+            && self.blocks.iter().all(|b| b.whole.is_some());
+        for p in &mut self.progress {
+            *p = BlockProgress::default();
+        }
+        let progress = &self.progress[..];
         // A panic (a bug: the barrier passes it to every thread) still puts the buffers back.
         let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             let shared = SharedBuffers::new(&mut buffers, &mut self.blocks, &mut self.pairs);
             let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
             let wide = Wide::detect(isa);
             let barrier = SpinBarrier::new(count);
-            // The verdict of block `b` on state `k`: `step_block`'s, as it loaded the state,
-            // or a pass of its own.
-            let judge = |k: usize, b: usize, fused: bool, scratch: &mut BlockScratch| {
-                let Some(bounds) = bounds else { return };
-                let within = if k < n {
-                    fused
-                } else {
-                    let mut clock = StageClock::start(scratch.timing);
-                    // SAFETY: after the barrier of step `k − 1`, state `k`'s buffer is only read
-                    // until the next barrier.
-                    let state = unsafe { shared.state(buffer_of(k, pairs)) };
-                    let own = b * rows..((b + 1) * rows).min(stencil.height);
-                    let within = wide.rows_within(stencil, bounds, state, own);
-                    clock.lap(CHECK);
-                    clock.add_to(&mut scratch.stage_ns);
-                    within
-                };
+            // The verdict `within` on state `k`.
+            let judge = |k: usize, within: bool| {
                 if !within && k > 0 {
                     // State `k` is step `k − 1`'s; the state before the first step is the
                     // caller's, and not judged.
                     broken.fetch_min(k - 1, Relaxed);
                 }
+            };
+            // Block `b`'s verdict on the last state, `n`, in a pass of its own.
+            let last_within = |b: usize, scratch: &mut BlockScratch| {
+                let Some(bounds) = bounds else { return true };
+                let mut clock = StageClock::start(scratch.timing);
+                let own = b * rows..((b + 1) * rows).min(stencil.height);
+                // The block's rows and the rows below that its springs reach.
+                let seen = own.start..(own.end + MAX_ROW_OFFSET).min(stencil.height);
+                // SAFETY: every thread has written its rows of state `n` (the barrier of the last
+                // step, or the neighbours' hand-off of the rows below), and no thread writes them
+                // again.
+                let state = unsafe { shared.rows(buffer_of(n, pairs), seen.clone(), stencil.width) };
+                let within = wide.rows_within(stencil, bounds, state, seen.start, own);
+                clock.lap(CHECK);
+                clock.add_to(&mut scratch.stage_ns);
+                within
             };
             let run_block = |b: usize| {
                 // A thread that panics releases the others instead of leaving them spinning.
@@ -1152,11 +1189,11 @@ impl StencilRunner {
                             pair,
                             bounds,
                         );
-                        judge(k, b, fused, scratch);
+                        judge(k, fused);
                         if !fused_next {
                             broken.fetch_min(k, Relaxed);
                         }
-                        wait_timed(&barrier, scratch);
+                        wait_timed(scratch, count > 1, || barrier.wait());
                         let first_broken = broken.load(Relaxed);
                         if first_broken == k {
                             // State `k + 1` broke the bounds, and was only handed on between the
@@ -1171,8 +1208,8 @@ impl StencilRunner {
                         k += 2;
                     } else {
                         let fused = step_block(isa, stencil, method, sys, state, dt, b * rows, x, v, scratch, bounds);
-                        judge(k, b, fused, scratch);
-                        wait_timed(&barrier, scratch);
+                        judge(k, fused);
+                        wait_timed(scratch, count > 1, || barrier.wait());
                         // Every thread judged state `k` before this barrier, so all threads
                         // agree; a break in a later state (a thread ahead) waits for the next
                         // barrier.
@@ -1182,15 +1219,82 @@ impl StencilRunner {
                         k += 1;
                     }
                 }
-                judge(n, b, true, scratch);
+                judge(n, last_within(b, scratch));
+            };
+            // Block `b`'s steps where every block is stepped whole: each step hands its border
+            // rows to the neighbours as soon as they are written, before the block's other rows,
+            // and a block waits for its neighbours only, not at a barrier. A block one step
+            // ahead overwrites the buffer its neighbours read, in the rows they no longer need.
+            let run_block_handing_off = |b: usize| {
+                use std::sync::atomic::Ordering::{Acquire, Release};
+                let _guard = barrier.poison_on_unwind();
+                // SAFETY: thread `b` alone takes block `b`.
+                let scratch = unsafe { shared.scratch(b) };
+                let w = stencil.width;
+                let own = b * rows..((b + 1) * rows).min(stencil.height);
+                let [top, bottom, rest] = border_first(own.clone(), b, count);
+                let reads = whole_block_reads(stencil, own.clone());
+                let neighbours = [b.checked_sub(1), (b + 1 < count).then_some(b + 1)];
+                // The neighbours hold their border rows of state `s`: they wrote them, and
+                // loaded state `s − 1`, whose rows of this block the next step overwrites.
+                let hold = |s: usize| neighbours.iter().flatten().all(|&n| progress[n].handed_off.load(Acquire) >= s);
+                for k in 0..n {
+                    wait_timed(scratch, true, || barrier.spin_until(|| hold(k)));
+                    if bounds.is_some() && k > 0 {
+                        // Every block has judged state `k − 1`: all stop together after the
+                        // step whose state broke the bounds, before a step writes over it.
+                        wait_timed(scratch, true, || {
+                            barrier.spin_until(|| progress.iter().all(|p| p.judged.load(Acquire) >= k));
+                        });
+                        if broken.load(Relaxed) < k - 1 {
+                            return;
+                        }
+                    }
+                    let (read, write) = (k % 2, 1 - k % 2);
+                    let within = {
+                        // SAFETY: the rows read are this block's and the neighbours' border rows
+                        // of state `k`, which they handed off (waited for above) and which no
+                        // thread writes before this block hands off its own (the neighbours wait
+                        // for that); nor does a thread read this block's rows of the other buffer
+                        // before then (the neighbours loaded state `k − 1`).
+                        let state = unsafe { shared.rows(read, reads.clone(), w) };
+                        let (x, v) = unsafe { shared.rows_mut(write, own.clone(), w) };
+                        claim_border_rows(stencil, own.start, x, v);
+                        whole_block_springs(
+                            isa,
+                            stencil,
+                            method,
+                            sys,
+                            state,
+                            reads.start,
+                            dt,
+                            own.clone(),
+                            scratch,
+                            bounds,
+                        )
+                    };
+                    judge(k, within);
+                    progress[b].judged.store(k + 1, Release);
+                    for border in [&top, &bottom] {
+                        // SAFETY: as above.
+                        let (x, v) = unsafe { shared.rows_mut(write, border.clone(), w) };
+                        whole_block_rows(isa, stencil, method, sys, dt, own.start, border.clone(), x, v, scratch);
+                    }
+                    progress[b].handed_off.store(k + 1, Release);
+                    // SAFETY: no other block reads these rows.
+                    let (x, v) = unsafe { shared.rows_mut(write, rest.clone(), w) };
+                    whole_block_rows(isa, stencil, method, sys, dt, own.start, rest.clone(), x, v, scratch);
+                }
+                wait_timed(scratch, true, || barrier.spin_until(|| hold(n)));
+                judge(n, last_within(b, scratch));
             };
             if count == 1 {
                 run_block(0);
             } else {
-                rayon::broadcast(|ctx| {
-                    if ctx.index() < count {
-                        run_block(ctx.index());
-                    }
+                rayon::broadcast(|ctx| match ctx.index() {
+                    b if b >= count => {}
+                    b if hand_off => run_block_handing_off(b),
+                    b => run_block(b),
                 });
             }
         }));
@@ -1218,11 +1322,11 @@ impl StencilRunner {
     }
 }
 
-/// `barrier`'s wait, charged to the block's [`WAIT`] stage where it is timed and another thread
-/// takes part.
-fn wait_timed(barrier: &SpinBarrier, scratch: &mut BlockScratch) {
-    let mut clock = StageClock::start(scratch.timing && barrier.threads > 1);
-    barrier.wait();
+/// `wait`, charged to the block's [`WAIT`] stage where it is timed and `others` (another thread
+/// takes part).
+fn wait_timed(scratch: &mut BlockScratch, others: bool, wait: impl FnOnce()) {
+    let mut clock = StageClock::start(scratch.timing && others);
+    wait();
     clock.lap(WAIT);
     clock.add_to(&mut scratch.stage_ns);
 }
@@ -1299,17 +1403,35 @@ impl SharedBuffers {
         unsafe { &mut *self.blocks.add(b) }
     }
 
-    /// State buffer `i`, to read.
+    /// Rows `rows` (of `w` particles) of state buffer `i`, to read: a window of the state whose
+    /// first row is `rows.start`.
     ///
     /// # Safety
-    /// No thread writes buffer `i` while the state is used.
-    unsafe fn state(&self, i: usize) -> State<'_> {
+    /// No thread writes those rows of buffer `i` while they are used.
+    unsafe fn rows(&self, i: usize, rows: Range<usize>, w: usize) -> State<'_> {
+        let (start, end) = ((rows.start * w).min(self.len), (rows.end * w).min(self.len));
         // SAFETY: the buffers live as long as `self` is used; the caller rules out writers.
         unsafe {
             State {
-                position: std::slice::from_raw_parts(self.position[i], self.len),
-                velocity: std::slice::from_raw_parts(self.velocity[i], self.len),
+                position: std::slice::from_raw_parts(self.position[i].add(start), end - start),
+                velocity: std::slice::from_raw_parts(self.velocity[i].add(start), end - start),
             }
+        }
+    }
+
+    /// Rows `rows` (of `w` particles) of state buffer `i`, to write.
+    ///
+    /// # Safety
+    /// No other thread reads or writes those rows of buffer `i` while they are used.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn rows_mut(&self, i: usize, rows: Range<usize>, w: usize) -> (&mut [DVec3], &mut [DVec3]) {
+        let (start, end) = ((rows.start * w).min(self.len), (rows.end * w).min(self.len));
+        // SAFETY: the buffers live as long as `self` is used; the caller rules out other users.
+        unsafe {
+            (
+                std::slice::from_raw_parts_mut(self.position[i].add(start), end - start),
+                std::slice::from_raw_parts_mut(self.velocity[i].add(start), end - start),
+            )
         }
     }
 
@@ -1367,8 +1489,14 @@ impl SpinBarrier {
             self.generation.fetch_add(1, Release);
             return;
         }
+        self.spin_until(|| self.generation.load(Acquire) != generation);
+    }
+
+    /// Spins until `done`, as [`SpinBarrier::wait`] does; panics where another thread of the
+    /// barrier panicked.
+    fn spin_until(&self, done: impl Fn() -> bool) {
         let mut spins = 0u32;
-        while self.generation.load(Acquire) == generation {
+        while !done() {
             assert!(!self.poisoned.load(Relaxed), "another thread of the step panicked");
             spins = spins.saturating_add(1);
             if spins < 1 << 12 {
@@ -1393,6 +1521,39 @@ impl SpinBarrier {
         }
         Guard(self)
     }
+}
+
+/// How far the thread of one block is in [`StencilRunner::steps_within`]'s steps where the
+/// blocks hand their border rows to their neighbours instead of meeting at a barrier: counts
+/// of states, on a line pair of its own, so that two blocks' counters never share a cache line.
+#[derive(Debug, Default)]
+#[repr(align(128))]
+struct BlockProgress {
+    /// `s`: the block has written its border rows of every state up to `s` (the rows its
+    /// neighbours read), and so has loaded state `s − 1`, whose buffer they write next.
+    handed_off: AtomicUsize,
+    /// `s`: the block has judged every state before `s` against the bounds.
+    judged: AtomicUsize,
+}
+
+impl Clone for BlockProgress {
+    /// A block that has done nothing yet.
+    fn clone(&self) -> Self {
+        BlockProgress::default()
+    }
+}
+
+// A block's neighbours read only its own rows: every block but the last has at least
+// `2 · MAX_ROW_OFFSET` rows, so its first and last `MAX_ROW_OFFSET` rows are apart.
+const _: () = assert!(MIN_BLOCK_ROWS >= 2 * MAX_ROW_OFFSET);
+
+/// Block `b`'s rows `own` (of `count` blocks) as [`StencilRunner::steps_within`] updates them
+/// where the blocks hand off: `[top, bottom, rest]`, the first and last [`MAX_ROW_OFFSET`] rows
+/// where a neighbour reads them (empty where there is no block on that side), then the others.
+fn border_first(own: Range<usize>, b: usize, count: usize) -> [Range<usize>; 3] {
+    let top_end = if b > 0 { (own.start + MAX_ROW_OFFSET).min(own.end) } else { own.start };
+    let bottom_start = if b + 1 < count { own.end.saturating_sub(MAX_ROW_OFFSET).max(top_end) } else { own.end };
+    [own.start..top_end, bottom_start..own.end, top_end..bottom_start]
 }
 
 /// The stencil runner a stepper with `strategy` should use for `system`: `Some` where
@@ -1803,42 +1964,98 @@ fn step_whole_block<K: RowMethod>(
     scratch: &mut BlockScratch,
     bounds: Option<&StateBounds>,
 ) -> bool {
+    let own = first_row..first_row + next_x.len() / stencil.width;
+    let within = whole_block_springs(isa, stencil, method, system, state, 0, dt, own.clone(), scratch, bounds);
+    whole_block_rows(isa, stencil, method, system, dt, own.start, own, next_x, next_v, scratch);
+    within
+}
+
+/// The rows of the state that a block stepped whole, of rows `own`, reads: its own and
+/// [`MAX_ROW_OFFSET`] on either side, within the grid.
+fn whole_block_reads(stencil: &GridStencil, own: Range<usize>) -> Range<usize> {
+    own.start.saturating_sub(MAX_ROW_OFFSET)..(own.end + MAX_ROW_OFFSET).min(stencil.height)
+}
+
+/// The first stages of a block stepped whole, on its rows `own`: the check (with `bounds`),
+/// the load and the springs. `state` holds the grid's rows from `first_row` on, at least
+/// [`whole_block_reads`]. The last read of the state: what follows reads the block's scratch.
+#[allow(clippy::too_many_arguments)]
+fn whole_block_springs<K: RowMethod>(
+    isa: Isa,
+    stencil: &GridStencil,
+    method: &K,
+    system: &System,
+    state: State<'_>,
+    first_row: usize,
+    dt: f64,
+    own: Range<usize>,
+    scratch: &mut BlockScratch,
+    bounds: Option<&StateBounds>,
+) -> bool {
     let wide = Wide::detect(isa);
-    let (w, h) = (stencil.width, stencil.height);
-    let end_row = first_row + next_x.len() / w;
-    let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
+    let w = stencil.width;
+    let loaded = whole_block_reads(stencil, own.clone());
     let mut clock = StageClock::start(scratch.timing);
-    let within = bounds.is_none_or(|bounds| wide.rows_within(stencil, bounds, state, first_row..end_row));
+    let within = bounds.is_none_or(|bounds| wide.rows_within(stencil, bounds, state, first_row, own.clone()));
     clock.lap(CHECK);
     let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
-    let loaded = halo..(end_row + MAX_ROW_OFFSET).min(h);
-    wide.load_block(method, system, state, dt, loaded.start * w, loaded.len() * w, &mut whole.state);
+    let (first, n) = (loaded.start * w, loaded.len() * w);
+    wide.load_block(method, system, state, first_row * w, dt, first, n, &mut whole.state);
     clock.lap(LOAD);
-    wide.spring_block(stencil, method, halo..end_row, first_row, whole, wide.0);
+    wide.spring_block(stencil, method, loaded.start..own.end, own.start, whole, wide.0);
     clock.lap(SPRINGS);
-    wide.gather_block::<K>(stencil, halo, first_row..end_row, whole, wide.0);
-    clock.lap(GATHER);
-    let own = whole.state.columns((first_row - halo) * w..(end_row - halo) * w);
-    wide.update_row(method, system, dt, first_row * w, own, &whole.sums, next_x, next_v);
-    clock.lap(UPDATE);
     clock.add_to(&mut scratch.stage_ns);
     within
 }
 
-/// Stage 1 of a block stepped whole: particles `first..first + n` of the state, as `method`
-/// loads them.
+/// The last stages of a block stepped whole (its first row `first_row`), after
+/// [`whole_block_springs`]: the gather and the update of its rows `rows`, into `next_x` and
+/// `next_v` (those rows alone). A row's sums and update do not depend on which rows go with
+/// it: the same bits in one call or several.
+#[allow(clippy::too_many_arguments)]
+fn whole_block_rows<K: RowMethod>(
+    isa: Isa,
+    stencil: &GridStencil,
+    method: &K,
+    system: &System,
+    dt: f64,
+    first_row: usize,
+    rows: Range<usize>,
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+    scratch: &mut BlockScratch,
+) {
+    if rows.is_empty() {
+        return;
+    }
+    let wide = Wide::detect(isa);
+    let w = stencil.width;
+    let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
+    let mut clock = StageClock::start(scratch.timing);
+    let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
+    wide.gather_block::<K>(stencil, halo, rows.clone(), whole, wide.0);
+    clock.lap(GATHER);
+    let own = whole.state.columns((rows.start - halo) * w..(rows.end - halo) * w);
+    wide.update_row(method, system, dt, rows.start * w, own, &whole.sums, next_x, next_v);
+    clock.lap(UPDATE);
+    clock.add_to(&mut scratch.stage_ns);
+}
+
+/// Stage 1 of a block stepped whole: particles `first..first + n`, as `method` loads them, from
+/// `state`, which holds the particles from `state_first` on.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn load_block<K: RowMethod>(
     method: &K,
     system: &System,
     state: State<'_>,
+    state_first: usize,
     dt: f64,
     first: usize,
     n: usize,
     block: &mut StateRow,
 ) {
-    block.load_span(state, first, n);
+    block.load_span(state, first - state_first, n);
     if !K::RING_HOLDS_STATE {
         method.adjust_row(system, dt, first, n, block);
     }
@@ -2066,12 +2283,12 @@ macro_rules! stage {
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, source_row: usize, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, first_own: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool));
-stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, first: usize, n: usize, block: &mut StateRow));
+stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, state_first: usize, dt: f64, first: usize, n: usize, block: &mut StateRow));
 stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, first_own: usize, whole: &mut WholeBlock, wide: bool));
 stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock, wide: bool));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, first: usize, state: Columns<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
-stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool);
+stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, first_row: usize, rows: Range<usize>) -> bool);
 stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool);
 stage!(plain ring_springs_within, ring_springs_within_baseline, ring_springs_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, r: usize, ring: &[StateRow]) -> bool);
 
@@ -2141,14 +2358,23 @@ fn any_column(rows: [&[f64]; 6], test: impl Fn([f64; 6]) -> bool) -> bool {
     any
 }
 
-/// Whether rows `rows` of `state` keep within `bounds`: their particles, and the springs that
-/// start on them. The predicates of [`StateBounds::holds`], so over any split of the rows the
-/// answer is the same as its answer for the whole state. Each row's loop has no early exit (a
-/// break is rare), so it vectorises.
+/// Whether rows `rows` of the grid keep within `bounds`: their particles, and the springs that
+/// start on them. `state` holds the grid's rows from `first_row` on (the whole state, or a
+/// window of it that holds these rows and the rows their springs reach). The predicates of
+/// [`StateBounds::holds`], so over any split of the rows the answer is the same as its answer
+/// for the whole state. Each row's loop has no early exit (a break is rare), so it vectorises.
 #[inline(always)]
-fn rows_within(stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, rows: Range<usize>) -> bool {
+fn rows_within(
+    stencil: &GridStencil,
+    bounds: &StateBounds,
+    state: State<'_>,
+    first_row: usize,
+    rows: Range<usize>,
+) -> bool {
     let (w, h) = (stencil.width, stencil.height);
     let x = state.position;
+    let rows = rows.start - first_row..rows.end - first_row;
+    let h = h - first_row;
     let particles = rows.start * w..rows.end * w;
     let speed2 = bounds.max_speed_squared();
     let within = x[particles.clone()]
@@ -2544,7 +2770,8 @@ pub(crate) const SCALED_GROUP: usize = 12;
 /// (whose per-direction data must cover six directions, and whose per-particle data, 2000
 /// particles): on cloths of odd and even widths, one with the bend springs left out, on 1, 2
 /// and 3 threads (uneven blocks), by `step` and by `steps_within`, whose verdict on bounds that
-/// break must agree too (part-way, for the reference).
+/// break must agree too (part-way, for the reference); several blocks both meeting at a barrier
+/// and handing off.
 #[cfg(test)]
 pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
     for mut sys in test_cloths() {
@@ -2556,12 +2783,13 @@ pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
         // Speeds start below 1.5 m/s: gravity raises them past it part-way through the
         // reference's run; the learnt test models break it at once.
         let bounds = StateBounds { max_speed: 1.5, max_stretch_ratio: 10.0 };
-        let run = |whole: bool, threads: usize| {
+        let run = |whole: bool, hand_off: bool, threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
                 let mut s = sys.clone();
                 let mut runner = runner_for::<K>(&s, crate::stepper::Strategy::Stencil).unwrap().unwrap();
                 runner.set_whole_blocks(whole);
+                runner.set_hand_off(hand_off);
                 for _ in 0..3 {
                     runner.step(Isa::detect(), method, &mut s, dt);
                 }
@@ -2572,11 +2800,11 @@ pub(crate) fn assert_whole_blocks_match<K: RowMethod>(method: &K) {
             })
         };
         let bits = bits_of;
-        let (rows, rows_broken, rows_verdict) = run(false, 1);
+        let (rows, rows_broken, rows_verdict) = run(false, false, 1);
         assert!(rows_verdict.is_some(), "the bound breaks");
-        for threads in [1, 2, 3] {
-            let (whole, whole_broken, verdict) = run(true, threads);
-            let case = format!("{} particles, {threads} threads", sys.len());
+        for (threads, hand_off) in [(1, false), (2, false), (3, false), (2, true), (3, true)] {
+            let (whole, whole_broken, verdict) = run(true, hand_off, threads);
+            let case = format!("{} particles, {threads} threads, hand-off {hand_off}", sys.len());
             assert_eq!(bits(&whole), bits(&rows), "{case}");
             assert_eq!(verdict, rows_verdict, "{case}");
             assert_eq!(bits(&whole_broken), bits(&rows_broken), "{case}");
