@@ -225,26 +225,29 @@ fn frames_of_steps_equal_single_steps_bit_for_bit_on_any_thread_count() {
 }
 
 /// Two simulations stepping frames at once in one pool: each one's threads wait for the
-/// other's at its barrier, which must run the other's work instead of deadlocking.
+/// other's (at its barrier on 64², for the neighbouring block's border rows on 32²), which must
+/// run the other's work instead of deadlocking.
 #[test]
 fn two_simulations_stepping_frames_at_once_in_one_pool_both_finish() {
-    let (sys, dt) = moving_cloth("warp-cloth-64");
-    let expected = run(SemiImplicitEuler::default(), sys.clone(), dt, 64, 1);
-    let (done, finished) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let pool = regcloth::experiments::bench::thread_pool(2).unwrap();
-        let frames = |mut system: regcloth::System| {
-            let mut stepper = SemiImplicitEuler::default();
-            stepper.prepare(&system, dt).unwrap();
-            for _ in 0..4 {
-                stepper.steps(&mut system, dt, 16);
-            }
-            system
-        };
-        let (a, b) = pool.install(|| rayon::join(|| frames(sys.clone()), || frames(sys.clone())));
-        done.send((a, b)).unwrap();
-    });
-    let (a, b) = finished.recv_timeout(std::time::Duration::from_secs(120)).expect("both simulations finish");
-    assert_same(&a, &expected, "first simulation");
-    assert_same(&b, &expected, "second simulation");
+    for name in ["warp-cloth-64", "warp-cloth-32"] {
+        let (sys, dt) = moving_cloth(name);
+        let expected = run(SemiImplicitEuler::default(), sys.clone(), dt, 64, 1);
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let pool = regcloth::experiments::bench::thread_pool(2).unwrap();
+            let frames = |mut system: regcloth::System| {
+                let mut stepper = SemiImplicitEuler::default();
+                stepper.prepare(&system, dt).unwrap();
+                for _ in 0..4 {
+                    stepper.steps(&mut system, dt, 16);
+                }
+                system
+            };
+            let (a, b) = pool.install(|| rayon::join(|| frames(sys.clone()), || frames(sys.clone())));
+            done.send((a, b)).unwrap();
+        });
+        let (a, b) = finished.recv_timeout(std::time::Duration::from_secs(120)).expect("both simulations finish");
+        assert_same(&a, &expected, &format!("{name}: first simulation"));
+        assert_same(&b, &expected, &format!("{name}: second simulation"));
+    }
 }

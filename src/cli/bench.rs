@@ -52,7 +52,7 @@ pub struct Args {
     #[arg(long)]
     guarded: bool,
     /// Also time each stage of a stencil step (load, springs, gather, update, check, and the
-    /// threads' wait at the barrier between steps) in one more sample, and print where the
+    /// threads' wait for each other between steps) in one more sample, and print where the
     /// step's time goes, block by block where several threads step it, and where each learnt
     /// step's extra time over the reference goes (`stage_ms_per_step` and
     /// `block_stage_ms_per_step` in --json)
@@ -271,10 +271,11 @@ fn stage_heading(first: &str, last: Option<&str>, width: usize) -> String {
 }
 
 /// Where each step's time goes: the CPU time per step of each stage, summed over the
-/// threads, and its share; `wait` is the threads' time at the barrier between steps.
+/// threads, and its share; `wait` is the threads' time waiting for each other between steps
+/// (at the barrier, or for a neighbouring block's border rows).
 fn print_stages(results: &[bench::CaseResult]) {
     println!();
-    println!("stages: CPU ms per step over all threads (share of the stages' sum; wait: at the barrier between steps)");
+    println!("stages: CPU ms per step over all threads (share of the stages' sum; wait: for the other threads between steps)");
     println!("{}", stage_heading("", None, 15));
     for r in results {
         let Some(st) = r.stage_ms_per_step else { continue };
@@ -285,7 +286,7 @@ fn print_stages(results: &[bench::CaseResult]) {
 }
 
 /// The stages of each block, one per thread, where more than one block steps the grid: how
-/// evenly the threads share a step, and what each waits at the barrier.
+/// evenly the threads share a step, and what each waits for the others.
 fn print_block_stages(results: &[bench::CaseResult]) {
     let split: Vec<_> = results.iter().filter(|r| r.block_stage_ms_per_step.len() > 1).collect();
     if split.is_empty() {

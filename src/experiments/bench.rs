@@ -267,7 +267,8 @@ pub struct StageMs {
     pub update: f64,
     /// The divergence bounds' checks (with `guarded`).
     pub check: f64,
-    /// The threads' waits at the barrier between steps (zero on one thread).
+    /// The threads' waits for each other between steps, at the barrier or for a neighbouring
+    /// block's border rows (zero on one thread).
     pub wait: f64,
 }
 
@@ -701,10 +702,11 @@ mod tests {
         }
     }
 
-    /// On two threads a grid of two blocks meets at a barrier every step, and `--stages`
-    /// records the time spent there (whatever it is: only that it is recorded).
+    /// On two threads a grid of two blocks waits for the other block every step (at a barrier,
+    /// or for its border rows), and `--stages` records the time spent there (whatever it is:
+    /// only that it is recorded).
     #[test]
-    fn two_threads_record_their_waits_at_the_barrier() {
+    fn two_threads_record_their_waits_for_each_other() {
         let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: true, rounds: 1 };
         let case = Case { scene: "cloth-32x32".into(), method: Method::MsmSemiImplicit, threads: 2 };
         let r = run_case(&case, &timing).unwrap();

@@ -818,8 +818,9 @@ pub struct StageTimes {
     /// The divergence bounds' checks outside the spring stage: the particles, the last state's
     /// pass, and for the averaged assembly its copy of the rows and their springs, s.
     pub check: f64,
-    /// The threads' waits at the barrier that ends each step (or pair of steps), for the
-    /// other threads and for the barrier itself, s; zero where one block runs the grid.
+    /// The threads' waits between steps, s: at the barrier that ends each step (or pair of
+    /// steps), for the other threads and for the barrier itself, or, where the blocks hand off,
+    /// for the neighbours' border rows; zero where one block runs the grid.
     pub wait: f64,
 }
 
