@@ -971,6 +971,16 @@ impl StencilRunner {
         self.hand_off_max_particles = if on { usize::MAX } else { 0 };
     }
 
+    /// Whether [`StencilRunner::steps_within`]'s blocks hand off instead of meeting at a barrier:
+    /// several blocks, stepped whole one step at a time, of at most
+    /// [`HAND_OFF_MAX_BLOCK_PARTICLES`].
+    fn hands_off(&self) -> bool {
+        self.pairs.is_empty()
+            && self.blocks.len() > 1
+            && self.block_rows * self.stencil.width <= self.hand_off_max_particles
+            && self.blocks.iter().all(|b| b.whole.is_some())
+    }
+
     /// Whether the blocks are stepped whole ([`WHOLE_BLOCK_MAX_BYTES`]).
     #[cfg(test)]
     pub(crate) fn whole_blocks(&self) -> bool {
@@ -1123,10 +1133,7 @@ impl StencilRunner {
         // The first step whose state broke the bounds (`usize::MAX`: none yet).
         let broken = AtomicUsize::new(usize::MAX);
         let pairs = !self.pairs.is_empty();
-        let hand_off = !pairs
-            && count > 1
-            && self.block_rows * self.stencil.width <= self.hand_off_max_particles
-            && self.blocks.iter().all(|b| b.whole.is_some());
+        let hand_off = self.hands_off();
         for p in &mut self.progress {
             *p = BlockProgress::default();
         }
@@ -3183,6 +3190,44 @@ mod tests {
         });
         assert!(outcome.is_err(), "the panic reaches the caller");
         assert_eq!((sys.particles.position.len(), sys.particles.velocity.len()), (n, n));
+    }
+
+    /// A block's border rows: the first and last two where a neighbour reads them, apart from
+    /// its other rows, for blocks at the top, in the middle, at the bottom, and short.
+    #[test]
+    fn border_rows_come_first_where_a_neighbour_reads_them() {
+        assert_eq!(border_first(0..16, 0, 2), [0..0, 14..16, 0..14]);
+        assert_eq!(border_first(16..32, 1, 2), [16..18, 32..32, 18..32]);
+        assert_eq!(border_first(8..16, 1, 3), [8..10, 14..16, 10..14]);
+        // A last block of one row: all border.
+        assert_eq!(border_first(16..17, 2, 3), [16..17, 17..17, 17..17]);
+        // One block alone has no neighbour.
+        assert_eq!(border_first(0..9, 0, 1), [0..0, 9..9, 0..9]);
+        for (own, b, count) in [(0..16, 0, 2), (8..16, 1, 3), (16..17, 2, 3), (24..27, 3, 4)] {
+            let [top, bottom, rest] = border_first(own.clone(), b, count);
+            let mut rows: Vec<usize> = top.chain(rest).chain(bottom).collect();
+            rows.sort_unstable();
+            assert_eq!(rows, own.collect::<Vec<_>>(), "every row once");
+        }
+    }
+
+    /// Small blocks stepped whole hand off on several threads (`warp-cloth-32` on two); larger
+    /// blocks, one block, and blocks stepped row by row meet at the barrier.
+    #[test]
+    fn small_whole_blocks_on_several_threads_hand_off() {
+        use crate::stepper::semi_implicit_euler::SpringForceRows;
+        let runner_on = |name: &str, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| runner_for::<SpringForceRows>(&cloth(name), crate::stepper::Strategy::Stencil))
+                .unwrap()
+                .unwrap()
+        };
+        assert!(runner_on("warp-cloth-32", 2).hands_off());
+        assert!(!runner_on("warp-cloth-32", 1).hands_off());
+        assert!(!runner_on("warp-cloth-64", 2).hands_off(), "blocks of 2048 particles");
+        let mut rows = runner_on("warp-cloth-32", 2);
+        rows.set_whole_blocks(false);
+        assert!(!rows.hands_off());
     }
 
     /// Which blocks are stepped whole: short rows that fit, and wider rows whose ring would
