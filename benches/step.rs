@@ -41,7 +41,7 @@ fn step(c: &mut Criterion) {
 }
 
 fn frame(c: &mut Criterion) {
-    frames(c, "frame", &["warp-cloth-64", "warp-cloth-128"], None);
+    frames(c, "frame", &["warp-cloth-32", "warp-cloth-64", "warp-cloth-128"], None);
 }
 
 /// Frames as `Simulation::run` steps them: each state checked against the divergence
