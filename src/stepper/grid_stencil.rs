@@ -3211,6 +3211,39 @@ mod tests {
         }
     }
 
+    /// Where blocks hand off, a break that one block alone finds (a particle pushed past the
+    /// speed bound, in the first, the middle or the last of three blocks) stops every block after
+    /// the same step, the neighbours' neighbours too, with the state of a single thread.
+    #[test]
+    fn a_break_one_block_finds_stops_every_block_after_the_same_step() {
+        use crate::stepper::semi_implicit_euler::SpringForceRows;
+        let bounds = StateBounds { max_speed: 3.0, max_stretch_ratio: 10.0 };
+        for particle in [64 * 3 + 5, 64 * 12 + 40, 64 * 21 + 60] {
+            let mut sys = cloth("cloth-64x24");
+            sys.particles.external_force[particle] = DVec3::new(0.0, 0.0, 40.0);
+            let run = |threads: usize, whole_hand_off: bool| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    let mut s = sys.clone();
+                    let mut runner =
+                        runner_for::<SpringForceRows>(&s, crate::stepper::Strategy::Stencil).unwrap().unwrap();
+                    runner.set_whole_blocks(whole_hand_off);
+                    runner.set_hand_off(whole_hand_off);
+                    assert_eq!(runner.hands_off(), whole_hand_off && threads > 1);
+                    let method = SpringForceRows { classes: runner.stencil().classes() };
+                    let verdict = runner.steps_within(Isa::detect(), &method, &mut s, 2e-3, 200, Some(&bounds));
+                    (bits_of(&s), verdict, runner.blocks.len())
+                })
+            };
+            let (alone, alone_verdict, _) = run(1, false);
+            assert!(alone_verdict.is_some_and(|k| k > 2), "particle {particle}: the bound breaks part-way");
+            let (handed, verdict, blocks) = run(3, true);
+            assert_eq!(blocks, 3, "three blocks");
+            assert_eq!(verdict, alone_verdict, "particle {particle}");
+            assert!(handed == alone, "particle {particle}: the state kept");
+        }
+    }
+
     /// Small blocks stepped whole hand off on several threads (`warp-cloth-32` on two); larger
     /// blocks, one block, and blocks stepped row by row meet at the barrier.
     #[test]
