@@ -77,9 +77,9 @@ pub const MIN_BLOCK_PARTICLES: usize = 512;
 /// Largest block of particles that [`StencilRunner::steps_within`] steps without a barrier
 /// between the steps, handing its border rows to its neighbours as soon as it has written them
 /// (blocks stepped whole only). Measured on this machine (two threads, interleaved runs): on
-/// `warp-cloth-32` (blocks of 512) the reference's step fell from 0.0102 to 0.0096 ms; on 48² and
-/// 64² (blocks of 1152 and 2048) no step was faster, and the superposed one 3–4 % slower, so
-/// those keep the barrier.
+/// `warp-cloth-32` (blocks of 512) the reference's step fell from 0.0100–0.0103 to
+/// 0.0093–0.0096 ms; on 48² and 64² (blocks of 1152 and 2048) no step was faster, and the
+/// learnt ones 3–4 % slower, so those keep the barrier.
 pub const HAND_OFF_MAX_BLOCK_PARTICLES: usize = 1024;
 /// Smallest block of particles for which a single [`StencilRunner::step`] runs its blocks on
 /// rayon: a step wakes the pool's threads, which costs more than a smaller block's work
