@@ -1144,6 +1144,7 @@ impl StencilRunner {
             let (stencil, rows, sys) = (&self.stencil, self.block_rows, &*system);
             let wide = Wide::detect(isa);
             let barrier = SpinBarrier::new(count);
+            let own_rows = |b: usize| b * rows..((b + 1) * rows).min(stencil.height);
             // The verdict `within` on state `k`.
             let judge = |k: usize, within: bool| {
                 if !within && k > 0 {
@@ -1156,7 +1157,7 @@ impl StencilRunner {
             let last_within = |b: usize, scratch: &mut BlockScratch| {
                 let Some(bounds) = bounds else { return true };
                 let mut clock = StageClock::start(scratch.timing);
-                let own = b * rows..((b + 1) * rows).min(stencil.height);
+                let own = own_rows(b);
                 // The block's rows and the rows below that its springs reach.
                 let seen = own.start..(own.end + MAX_ROW_OFFSET).min(stencil.height);
                 // SAFETY: every thread has written its rows of state `n` (the barrier of the last
@@ -1239,9 +1240,9 @@ impl StencilRunner {
                 // SAFETY: thread `b` alone takes block `b`.
                 let scratch = unsafe { shared.scratch(b) };
                 let w = stencil.width;
-                let own = b * rows..((b + 1) * rows).min(stencil.height);
+                let own = own_rows(b);
                 let [top, bottom, rest] = border_first(own.clone(), b, count);
-                let reads = whole_block_reads(stencil, own.clone());
+                let reads = rows_read(stencil, own.clone());
                 let neighbours = [b.checked_sub(1), (b + 1 < count).then_some(b + 1)];
                 // The neighbours hold their border rows of state `s`: they wrote them, and
                 // loaded state `s − 1`, whose rows of this block the next step overwrites.
@@ -1282,7 +1283,9 @@ impl StencilRunner {
                         )
                     };
                     judge(k, within);
-                    progress[b].judged.store(k + 1, Release);
+                    if bounds.is_some() {
+                        progress[b].judged.store(k + 1, Release);
+                    }
                     for border in [&top, &bottom] {
                         // SAFETY: as above.
                         let (x, v) = unsafe { shared.rows_mut(write, border.clone(), w) };
@@ -1732,9 +1735,9 @@ fn step_pair_block<K: RowMethod>(
     pair: &mut PairScratch,
     bounds: Option<&StateBounds>,
 ) -> (bool, bool) {
-    let (w, h) = (stencil.width, stencil.height);
+    let w = stencil.width;
     let own = first_row..first_row + next_x.len() / w;
-    let lead_own = first_row.saturating_sub(MAX_ROW_OFFSET)..(own.end + MAX_ROW_OFFSET).min(h);
+    let lead_own = rows_read(stencil, own.clone());
     let source = RowSource::buffer(state);
     let mut lead = Sweep::new(isa, stencil, method, system, dt, lead_own.clone(), bounds);
     let mut trail = Sweep::new(isa, stencil, method, system, dt, own.clone(), bounds);
@@ -1978,15 +1981,15 @@ fn step_whole_block<K: RowMethod>(
     within
 }
 
-/// The rows of the state that a block stepped whole, of rows `own`, reads: its own and
-/// [`MAX_ROW_OFFSET`] on either side, within the grid.
-fn whole_block_reads(stencil: &GridStencil, own: Range<usize>) -> Range<usize> {
+/// The rows of the state that a block of rows `own` reads: its own and [`MAX_ROW_OFFSET`] on
+/// either side, within the grid.
+fn rows_read(stencil: &GridStencil, own: Range<usize>) -> Range<usize> {
     own.start.saturating_sub(MAX_ROW_OFFSET)..(own.end + MAX_ROW_OFFSET).min(stencil.height)
 }
 
 /// The first stages of a block stepped whole, on its rows `own`: the check (with `bounds`),
 /// the load and the springs. `state` holds the grid's rows from `first_row` on, at least
-/// [`whole_block_reads`]. The last read of the state: what follows reads the block's scratch.
+/// [`rows_read`]. The last read of the state: what follows reads the block's scratch.
 #[allow(clippy::too_many_arguments)]
 fn whole_block_springs<K: RowMethod>(
     isa: Isa,
@@ -2002,7 +2005,7 @@ fn whole_block_springs<K: RowMethod>(
 ) -> bool {
     let wide = Wide::detect(isa);
     let w = stencil.width;
-    let loaded = whole_block_reads(stencil, own.clone());
+    let loaded = rows_read(stencil, own.clone());
     let mut clock = StageClock::start(scratch.timing);
     let within = bounds.is_none_or(|bounds| wide.rows_within(stencil, bounds, state, first_row, own.clone()));
     clock.lap(CHECK);
