@@ -200,6 +200,26 @@ fn bandwidth_prints_the_bounds_before_the_cases() {
         }
     }
     assert_eq!(text.lines().count(), 3, "the bounds, then one object per case:\n{text}");
+    assert!(bounds["at_once"].is_null(), "one thread asked for, no bounds at once: {bounds}");
     let table = String::from_utf8(quick_warp_cloth_32("1", &["--bandwidth"]).stdout).unwrap();
     assert!(table.lines().nth(2).is_some_and(|l| l.starts_with("cache bandwidth (read / write")), "{table}");
+    assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("scene ")), "{table}");
+}
+
+/// With several threads asked for, `--bandwidth` also measures the bounds on the most of them
+/// at once: what the machine gives the other threads.
+#[test]
+fn bandwidth_on_several_threads_also_measures_them_at_once() {
+    let out = quick_warp_cloth_32("1,2", &["--json", "--bandwidth"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    let bounds: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(bounds["threads"], 1, "{bounds}");
+    let at_once = &bounds["at_once"];
+    assert_eq!(at_once["threads"], 2, "{bounds}");
+    assert!(at_once["sqrt_div_ns_per_spring"].as_f64().is_some_and(|ns| ns > 0.0 && ns.is_finite()), "{bounds}");
+    assert!(at_once["memory_copy_bytes_per_s"].as_f64().is_some_and(|b| b > 0.0 && b.is_finite()), "{bounds}");
+    assert_eq!(at_once["cache"].as_array().map(Vec::len), Some(4), "{bounds}");
+    let table = String::from_utf8(quick_warp_cloth_32("1,2", &["--bandwidth"]).stdout).unwrap();
+    assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("on 2 threads at once")), "{table}");
 }

@@ -113,38 +113,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let methods = if args.methods.is_empty() { Method::DEFAULT.to_vec() } else { args.methods.clone() };
     let threads = parse_threads(&args.threads)?;
     if args.bandwidth {
-        let bw = bench::copy_bandwidth(256 << 20, 5);
-        let divider = bench::sqrt_div_seconds(9);
-        let caches: Vec<(usize, (f64, f64))> =
-            CACHE_BUFFERS_KIB.iter().map(|&kib| (kib, bench::cache_bandwidth(kib << 10, 3))).collect();
-        if args.json {
-            let cache_json: Vec<_> = caches
-                .iter()
-                .map(|(kib, (read, write))| {
-                    serde_json::json!({"buffer_bytes": kib << 10, "read_bytes_per_s": read, "write_bytes_per_s": write})
-                })
-                .collect();
-            println!(
-                "{}",
-                serde_json::json!({
-                    "memory_copy_bytes_per_s": bw,
-                    "buffer_bytes": 256u64 << 20,
-                    "sqrt_div_ns_per_spring": divider * 1e9,
-                    "cache": cache_json,
-                })
-            );
-        } else {
-            println!("memory bandwidth (copy of 256 MiB, read + write, one thread): {:.1} GB/s", bw * 1e-9);
-            println!(
-                "divider bound (one square root and one division per spring, one thread): {:.2} ns/spring",
-                divider * 1e9
-            );
-            let cells: Vec<String> = caches
-                .iter()
-                .map(|(kib, (read, write))| format!("{kib} KiB {:.0} / {:.0}", read * 1e-9, write * 1e-9))
-                .collect();
-            println!("cache bandwidth (read / write, GB/s, one thread): {}", cells.join(", "));
-        }
+        print_bounds(&threads, args.json);
     }
     if !args.json {
         if args.guarded {
@@ -191,6 +160,80 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         print_stage_excess(&staged);
     }
     Ok(())
+}
+
+/// Measures and prints what bounds a step ([`bench::Bounds`]): on one thread, and on the
+/// largest thread count of `threads` at once where that is more than one.
+fn print_bounds(threads: &[usize], json: bool) {
+    let cache_bytes = CACHE_BUFFERS_KIB.map(|kib| kib << 10);
+    let one = bench::Bounds::measure(1, &cache_bytes);
+    let most = threads.iter().copied().max().unwrap_or(1);
+    let many = (most > 1).then(|| bench::Bounds::measure(most, &cache_bytes));
+    if json {
+        let object = |b: &bench::Bounds| {
+            let cache: Vec<_> = b
+                .cache
+                .iter()
+                .map(|c| {
+                    serde_json::json!({
+                        "buffer_bytes": c.buffer_bytes,
+                        "read_bytes_per_s": c.read_bytes_per_s,
+                        "write_bytes_per_s": c.write_bytes_per_s,
+                    })
+                })
+                .collect();
+            serde_json::json!({
+                "threads": b.threads,
+                "memory_copy_bytes_per_s": b.memory_copy_bytes_per_s,
+                "buffer_bytes": bench::Bounds::COPY_BYTES,
+                "sqrt_div_ns_per_spring": b.sqrt_div_seconds * 1e9,
+                "cache": cache,
+            })
+        };
+        let mut bounds = object(&one);
+        bounds["at_once"] = many.as_ref().map_or(serde_json::Value::Null, object);
+        println!("{bounds}");
+        return;
+    }
+    let cells = |b: &bench::Bounds| -> Vec<String> {
+        b.cache
+            .iter()
+            .map(|c| {
+                format!(
+                    "{} KiB {:.0} / {:.0}",
+                    c.buffer_bytes >> 10,
+                    c.read_bytes_per_s * 1e-9,
+                    c.write_bytes_per_s * 1e-9
+                )
+            })
+            .collect()
+    };
+    println!(
+        "memory bandwidth (copy of 256 MiB, read + write, one thread): {:.1} GB/s",
+        one.memory_copy_bytes_per_s * 1e-9
+    );
+    println!(
+        "divider bound (one square root and one division per spring, one thread): {:.2} ns/spring",
+        one.sqrt_div_seconds * 1e9
+    );
+    println!("cache bandwidth (read / write, GB/s, one thread): {}", cells(&one).join(", "));
+    if let Some(many) = many {
+        let (memory, divider, caches) = many.scaling_over(&one);
+        let n = many.threads;
+        println!(
+            "on {n} threads at once (each its own buffers; in brackets, the {n} threads' throughput over one thread's): \
+             memory {:.1} GB/s in all ({memory:.2}x), divider {:.2} ns/spring a thread ({divider:.2}x), \
+             cache read / write GB/s a thread: {}",
+            many.memory_copy_bytes_per_s * 1e-9,
+            many.sqrt_div_seconds * 1e9,
+            cells(&many)
+                .iter()
+                .zip(caches)
+                .map(|(cell, (read, write))| format!("{cell} ({read:.2}x / {write:.2}x)"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
 }
 
 /// The rows printed so far, for the columns that refer to other rows: `speedup` over the
