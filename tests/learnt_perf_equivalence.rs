@@ -7,7 +7,7 @@
 //! whatever thread computes it.
 
 mod common;
-use common::{assert_same, bits, run, run_frames};
+use common::{assert_same, bits, run, run_frames, run_nudged_frames};
 
 use glam::DVec3;
 use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame};
@@ -197,6 +197,24 @@ fn learnt_frames_of_steps_equal_single_steps_bit_for_bit() {
             let framed = run_frames(LearntSuperposed::new(m), sys.clone(), dt, 3, 7, threads);
             assert_same(&framed, &sup, &format!("{name} superposed, {threads} threads"));
             let framed = run_frames(LearntAveraged::new(m), sys.clone(), dt, 3, 7, threads);
+            assert_same(&framed, &avg, &format!("{name} averaged, {threads} threads"));
+        }
+    }
+}
+
+/// A frame starts from the state the caller left, whatever it changed since the last frame
+/// (see `tests/perf_equivalence.rs`), for both assemblies.
+#[test]
+fn learnt_frames_start_from_the_state_changed_since_the_last_one() {
+    for name in ["warp-cloth-32", "warp-cloth-64"] {
+        let (sys, dt) = moving(name);
+        let m = model(&sys, dt);
+        let sup = run_nudged_frames(LearntSuperposed::new(m), sys.clone(), dt, 3, 5, 1, false);
+        let avg = run_nudged_frames(LearntAveraged::new(m), sys.clone(), dt, 3, 5, 1, false);
+        for threads in [1, 2] {
+            let framed = run_nudged_frames(LearntSuperposed::new(m), sys.clone(), dt, 3, 5, threads, true);
+            assert_same(&framed, &sup, &format!("{name} superposed, {threads} threads"));
+            let framed = run_nudged_frames(LearntAveraged::new(m), sys.clone(), dt, 3, 5, threads, true);
             assert_same(&framed, &avg, &format!("{name} averaged, {threads} threads"));
         }
     }

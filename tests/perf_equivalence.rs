@@ -5,7 +5,7 @@
 //! order whatever thread computes it.
 
 mod common;
-use common::{assert_same, bits, moving_cloth, run, run_frames};
+use common::{assert_same, bits, moving_cloth, run, run_frames, run_nudged_frames};
 
 use regcloth::scene;
 use regcloth::stepper::{SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy};
@@ -220,6 +220,21 @@ fn frames_of_steps_equal_single_steps_bit_for_bit_on_any_thread_count() {
                 let framed = run_frames(SemiImplicitEuler::default(), sys.clone(), dt, frames, substeps, threads);
                 assert_same(&framed, &single, &format!("{name}, {frames} x {substeps}, {threads} threads"));
             }
+        }
+    }
+}
+
+/// A frame starts from the state the caller left, whatever it changed since the last frame:
+/// blocks stepped whole that keep their state between the steps of a frame must not carry it
+/// over to the next.
+#[test]
+fn a_frame_starts_from_the_state_changed_since_the_last_one() {
+    for name in ["warp-cloth-32", "warp-cloth-64"] {
+        let (sys, dt) = moving_cloth(name);
+        let single = run_nudged_frames(SemiImplicitEuler::default(), sys.clone(), dt, 3, 5, 1, false);
+        for threads in [1, 2] {
+            let framed = run_nudged_frames(SemiImplicitEuler::default(), sys.clone(), dt, 3, 5, threads, true);
+            assert_same(&framed, &single, &format!("{name}, {threads} threads"));
         }
     }
 }

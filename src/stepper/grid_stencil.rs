@@ -99,6 +99,13 @@ pub const WHOLE_BLOCK_MAX_BYTES: usize = 7 << 18;
 /// slower stepped whole, a 64-wide superposed step 12 % faster).
 pub const WHOLE_BLOCK_SHORT_ROW: usize = 32;
 
+/// Largest scratch, in bytes, of a block stepped whole whatever its rows' width, where the
+/// block keeps its state between the steps of a frame ([`RowMethod::update_row_kept`]): its
+/// steps load only their halo rows. Measured for the reference step (one and two threads,
+/// interleaved runs): on 48² (0.5 MB of scratch) 7 % faster than row by row, on 64² (0.95 MB)
+/// as fast on one thread and 3–8 % faster on two, on 80² (1.5 MB) 5 % slower on one.
+pub const WHOLE_BLOCK_KEPT_MAX_BYTES: usize = 1 << 20;
+
 /// The L1 data cache of one core, bytes (48 KiB here).
 const L1_BYTES: usize = 48 << 10;
 
@@ -286,11 +293,17 @@ impl StateRow {
     /// Copies particles `first..first + w` of `state` into columns `0..w`.
     #[inline(always)]
     pub fn load_span(&mut self, state: State<'_>, first: usize, w: usize) {
+        self.load_span_at(state, first, w, 0);
+    }
+
+    /// Copies particles `first..first + w` of `state` into columns `at..at + w`.
+    #[inline(always)]
+    pub fn load_span_at(&mut self, state: State<'_>, first: usize, w: usize, at: usize) {
         let (x, v) = (&state.position[first..][..w], &state.velocity[first..][..w]);
         let [rx, ry, rz] = &mut self.x;
         let [rvx, rvy, rvz] = &mut self.v;
-        let (rx, ry, rz) = (&mut rx[..w], &mut ry[..w], &mut rz[..w]);
-        let (rvx, rvy, rvz) = (&mut rvx[..w], &mut rvy[..w], &mut rvz[..w]);
+        let (rx, ry, rz) = (&mut rx[at..][..w], &mut ry[at..][..w], &mut rz[at..][..w]);
+        let (rvx, rvy, rvz) = (&mut rvx[at..][..w], &mut rvy[at..][..w], &mut rvz[at..][..w]);
         // On AVX-512F, every whole chunk of eight in intrinsics (the plain loop stays scalar).
         #[cfg(target_arch = "x86_64")]
         let done = if std::arch::is_x86_feature_detected!("avx512f") {
@@ -325,10 +338,26 @@ impl StateRow {
         let c = cols;
         ([&x[c.clone()], &y[c.clone()], &z[c.clone()]], [&vx[c.clone()], &vy[c.clone()], &vz[c]])
     }
+
+    /// Columns `cols` of the row, per axis, to change: `([x; 3], [v; 3])`.
+    #[inline(always)]
+    #[must_use]
+    pub fn columns_mut(&mut self, cols: std::ops::Range<usize>) -> ColumnsMut<'_> {
+        let [x, y, z] = &mut self.x;
+        let [vx, vy, vz] = &mut self.v;
+        let c = cols;
+        (
+            [&mut x[c.clone()], &mut y[c.clone()], &mut z[c.clone()]],
+            [&mut vx[c.clone()], &mut vy[c.clone()], &mut vz[c]],
+        )
+    }
 }
 
 /// Some columns of a [`StateRow`], per axis: `([x; 3], [v; 3])`.
 pub type Columns<'a> = ([&'a [f64]; 3], [&'a [f64]; 3]);
+
+/// Some columns of a [`StateRow`], per axis, to change: `([x; 3], [v; 3])`.
+pub type ColumnsMut<'a> = ([&'a mut [f64]; 3], [&'a mut [f64]; 3]);
 
 /// A stepping method the stencil engine can run: per-spring vector terms, summed per
 /// particle, then a per-particle update. Every method must reproduce its simple path's
@@ -418,6 +447,30 @@ pub trait RowMethod: Sync {
         next_x: &mut [DVec3],
         next_v: &mut [DVec3],
     );
+
+    /// Stage 4 of a block stepped whole that keeps its state between the steps of a frame
+    /// (only for a method that [`RowMethod::RING_HOLDS_STATE`]): [`RowMethod::update_row`], with
+    /// the next state also written over `state`, where the next step's springs read it instead
+    /// of loading it again. The default writes it back from `next_x` and `next_v`; a method
+    /// overrides it to store it from its update's registers, in the same pass.
+    #[allow(clippy::too_many_arguments)]
+    fn update_row_kept(
+        &self,
+        system: &System,
+        dt: f64,
+        first: usize,
+        state: ColumnsMut<'_>,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let ([x, y, z], [vx, vy, vz]) = state;
+        self.update_row(system, dt, first, ([&*x, &*y, &*z], [&*vx, &*vy, &*vz]), sums, next_x, next_v);
+        for (c, (p, v)) in next_x.iter().zip(next_v.iter()).enumerate() {
+            (x[c], y[c], z[c]) = (p.x, p.y, p.z);
+            (vx[c], vy[c], vz[c]) = (v.x, v.y, v.z);
+        }
+    }
 }
 
 /// Columns per chunk of [`spring_terms`]: two AVX-512 or four AVX2 registers.
@@ -574,20 +627,32 @@ struct WholeBlock {
     sums: Vec<Vec<f64>>,
     /// Zeros as long as a sum row: an entry of the stencil's order that a group lacks.
     zeros: Vec<f64>,
+    /// Whether the update writes the next state of the block's own rows back into `state`
+    /// too, for the next step of the same frame (for a method whose rows hold the state as it
+    /// is, [`RowMethod::RING_HOLDS_STATE`]): set for [`StencilRunner::steps_within`], where
+    /// more steps follow, not for [`StencilRunner::step`].
+    keep: bool,
+    /// Whether `state`'s own rows hold the state the next step reads, written back by the
+    /// step before: that step loads only the halo rows, its neighbours' (the same values as
+    /// a full load: the same bits).
+    kept: bool,
 }
 
 impl WholeBlock {
     /// The scratch for blocks of `rows` rows, where a block is stepped whole: it fits
-    /// [`WHOLE_BLOCK_MAX_BYTES`], and its rows are short ([`WHOLE_BLOCK_SHORT_ROW`]) or their
-    /// ring would not fit in the L1 cache.
-    fn for_block(stencil: &GridStencil, term_rows: usize, sums: usize, rows: usize) -> Option<Self> {
+    /// [`WHOLE_BLOCK_MAX_BYTES`], and its rows are short ([`WHOLE_BLOCK_SHORT_ROW`]), or their
+    /// ring would not fit in the L1 cache, or the block keeps its state between steps
+    /// (`keeps_state`, a method whose rows hold the state as it is) and its scratch fits
+    /// [`WHOLE_BLOCK_KEPT_MAX_BYTES`].
+    fn for_block(stencil: &GridStencil, term_rows: usize, sums: usize, keeps_state: bool, rows: usize) -> Option<Self> {
         let w = stencil.width;
         let shape = WholeShape::of(stencil, term_rows, rows);
         let values = shape.springs + 6 * shape.state + (sums * 3 + 1) * rows * w;
         let ring = RING * shape.planes * padded(w);
         let size = std::mem::size_of::<f64>();
-        let fits = values * size <= WHOLE_BLOCK_MAX_BYTES;
-        (fits && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES))
+        let bytes = values * size;
+        let kept = keeps_state && bytes <= WHOLE_BLOCK_KEPT_MAX_BYTES;
+        (bytes <= WHOLE_BLOCK_MAX_BYTES && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES || kept))
             .then(|| WholeBlock::new(stencil, term_rows, sums, rows))
     }
 
@@ -604,6 +669,8 @@ impl WholeBlock {
             front: shape.front,
             sums: vec![vec![0.0; rows * w]; sums * 3],
             zeros: vec![0.0; rows * w],
+            keep: false,
+            kept: false,
         }
     }
 
@@ -665,6 +732,8 @@ impl Clone for WholeBlock {
             front: self.front,
             sums: vec![vec![0.0; self.zeros.len()]; self.sums.len()],
             zeros: self.zeros.clone(),
+            keep: false,
+            kept: false,
         }
     }
 }
@@ -699,7 +768,7 @@ impl BlockScratch {
         let stream = state_bytes >= STREAM_MIN_BYTES;
         let ring_slots = ring_slot_table(stencil, false);
         BlockScratch {
-            whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, rows) },
+            whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, !unchanged_rows, rows) },
             stream,
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
@@ -1041,6 +1110,7 @@ impl StencilRunner {
     /// One step of `method`: every block in parallel into the next-state buffers, which are
     /// then swapped in.
     pub fn step<K: RowMethod>(&mut self, isa: Isa, method: &K, system: &mut System, dt: f64) {
+        self.keep_whole_states(false);
         let stencil = &self.stencil;
         let sys = &*system;
         let rows = self.block_rows;
@@ -1124,6 +1194,7 @@ impl StencilRunner {
             }
             return None;
         }
+        self.keep_whole_states(true);
         // The two state buffers, out of the system while the threads run: they read its
         // masses, pins and forces, never its positions and velocities.
         let mut buffers = [
@@ -1324,6 +1395,15 @@ impl StencilRunner {
             std::panic::resume_unwind(panic);
         }
         broken
+    }
+
+    /// Whether the blocks stepped whole keep their state between the steps of this call
+    /// ([`WholeBlock::keep`]); none holds a kept state now, as the caller may have changed the
+    /// system's since.
+    fn keep_whole_states(&mut self, keep: bool) {
+        for whole in self.blocks.iter_mut().filter_map(|b| b.whole.as_mut()) {
+            (whole.keep, whole.kept) = (keep, false);
+        }
     }
 
     /// `n` steps of `method`, the same bits as `n` calls of [`StencilRunner::step`] (see
@@ -2010,8 +2090,27 @@ fn whole_block_springs<K: RowMethod>(
     let within = bounds.is_none_or(|bounds| wide.rows_within(stencil, bounds, state, first_row, own.clone()));
     clock.lap(CHECK);
     let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
-    let (first, n) = (loaded.start * w, loaded.len() * w);
-    wide.load_block(method, system, state, first_row * w, dt, first, n, &mut whole.state);
+    if std::mem::take(&mut whole.kept) {
+        // The own rows hold this state already (the step before wrote them back): the halo
+        // rows alone, above and below.
+        for halo in [loaded.start..own.start, own.end..loaded.end] {
+            let at = (halo.start - loaded.start) * w;
+            wide.load_block(
+                method,
+                system,
+                state,
+                first_row * w,
+                dt,
+                halo.start * w,
+                halo.len() * w,
+                at,
+                &mut whole.state,
+            );
+        }
+    } else {
+        let (first, n) = (loaded.start * w, loaded.len() * w);
+        wide.load_block(method, system, state, first_row * w, dt, first, n, 0, &mut whole.state);
+    }
     clock.lap(LOAD);
     wide.spring_block(stencil, method, loaded.start..own.end, own.start, whole, wide.0);
     clock.lap(SPRINGS);
@@ -2046,14 +2145,22 @@ fn whole_block_rows<K: RowMethod>(
     let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
     wide.gather_block::<K>(stencil, halo, rows.clone(), whole, wide.0);
     clock.lap(GATHER);
-    let own = whole.state.columns((rows.start - halo) * w..(rows.end - halo) * w);
-    wide.update_row(method, system, dt, rows.start * w, own, &whole.sums, next_x, next_v);
+    let own = (rows.start - halo) * w..(rows.end - halo) * w;
+    if whole.keep && K::RING_HOLDS_STATE {
+        let own = whole.state.columns_mut(own);
+        wide.update_row_kept(method, system, dt, rows.start * w, own, &whole.sums, next_x, next_v);
+        // Every own row is updated before the next step's springs (in one call or several).
+        whole.kept = true;
+    } else {
+        let own = whole.state.columns(own);
+        wide.update_row(method, system, dt, rows.start * w, own, &whole.sums, next_x, next_v);
+    }
     clock.lap(UPDATE);
     clock.add_to(&mut scratch.stage_ns);
 }
 
 /// Stage 1 of a block stepped whole: particles `first..first + n`, as `method` loads them, from
-/// `state`, which holds the particles from `state_first` on.
+/// `state`, which holds the particles from `state_first` on, into columns `at..` of `block`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn load_block<K: RowMethod>(
@@ -2064,10 +2171,12 @@ fn load_block<K: RowMethod>(
     dt: f64,
     first: usize,
     n: usize,
+    at: usize,
     block: &mut StateRow,
 ) {
-    block.load_span(state, first - state_first, n);
+    block.load_span_at(state, first - state_first, n, at);
     if !K::RING_HOLDS_STATE {
+        debug_assert_eq!(at, 0, "a method that changes its rows loads them whole");
         method.adjust_row(system, dt, first, n, block);
     }
 }
@@ -2294,10 +2403,11 @@ macro_rules! stage {
 stage!(load_row, load_row_baseline, load_row_avx512, (method: &K, system: &System, state: State<'_>, dt: f64, source_row: usize, r: usize, w: usize, row: &mut StateRow, unchanged: Option<&mut StateRow>));
 stage!(spring_rows, spring_rows_baseline, spring_rows_avx512, (stencil: &GridStencil, method: &K, r: usize, first_own: usize, scratch: &mut BlockScratch, max_stretch_squared: Option<f64>, wide: bool) -> bool);
 stage!(gather_row, gather_row_baseline, gather_row_avx512, (stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool));
-stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, state_first: usize, dt: f64, first: usize, n: usize, block: &mut StateRow));
+stage!(load_block, load_block_baseline, load_block_avx512, (method: &K, system: &System, state: State<'_>, state_first: usize, dt: f64, first: usize, n: usize, at: usize, block: &mut StateRow));
 stage!(spring_block, spring_block_baseline, spring_block_avx512, (stencil: &GridStencil, method: &K, rows: Range<usize>, first_own: usize, whole: &mut WholeBlock, wide: bool));
 stage!(gather_block, gather_block_baseline, gather_block_avx512, (stencil: &GridStencil, halo: usize, own: Range<usize>, whole: &mut WholeBlock, wide: bool));
 stage!(update_row, update_row_baseline, update_row_avx512, (method: &K, system: &System, dt: f64, first: usize, state: Columns<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
+stage!(update_row_kept, update_row_kept_baseline, update_row_kept_avx512, (method: &K, system: &System, dt: f64, first: usize, state: ColumnsMut<'_>, sums: &[Vec<f64>], next_x: &mut [DVec3], next_v: &mut [DVec3]));
 
 stage!(plain rows_within, rows_within_baseline, rows_within_avx512, (stencil: &GridStencil, bounds: &StateBounds, state: State<'_>, first_row: usize, rows: Range<usize>) -> bool);
 stage!(plain ring_particles_within, ring_particles_within_baseline, ring_particles_within_avx512, (bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool);
@@ -2451,6 +2561,23 @@ fn update_row<K: RowMethod>(
     next_v: &mut [DVec3],
 ) {
     method.update_row(system, dt, first, state, sums, next_x, next_v);
+}
+
+/// Stage 4 of a block that keeps its state: [`update_row`], and the next state written over
+/// `state` too ([`RowMethod::update_row_kept`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn update_row_kept<K: RowMethod>(
+    method: &K,
+    system: &System,
+    dt: f64,
+    first: usize,
+    state: ColumnsMut<'_>,
+    sums: &[Vec<f64>],
+    next_x: &mut [DVec3],
+    next_v: &mut [DVec3],
+) {
+    method.update_row_kept(system, dt, first, state, sums, next_x, next_v);
 }
 
 /// Stage 2: the terms of the springs starting on row `r` into the spring ring (zeros for a
@@ -3266,29 +3393,75 @@ mod tests {
         assert!(!rows.hands_off());
     }
 
-    /// Which blocks are stepped whole: short rows that fit, and wider rows whose ring would
-    /// leave the L1 cache; never a grid too large for the L2 cache.
+    /// Which blocks are stepped whole: short rows that fit, wider rows whose ring would leave
+    /// the L1 cache, and blocks that keep their state and fit
+    /// [`WHOLE_BLOCK_KEPT_MAX_BYTES`]; never a grid too large for the L2 cache.
     #[test]
-    fn small_blocks_with_short_rows_or_a_large_ring_are_stepped_whole() {
+    fn small_blocks_with_short_rows_a_large_ring_or_a_kept_state_are_stepped_whole() {
         use crate::stepper::semi_implicit_euler::SpringForceRows;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-        let whole = |name: &str, wide_ring: bool| {
+        #[derive(Clone, Copy)]
+        enum Method {
+            Reference,
+            FourChannels,
+            ChangesItsRows,
+        }
+        let whole = |name: &str, method: Method| {
             let sys = cloth(name);
             pool.install(|| {
                 let stencil = GridStencil::detect(&sys).unwrap();
-                if wide_ring {
+                match method {
+                    Method::Reference => StencilRunner::new::<SpringForceRows>(&sys, stencil).whole_blocks(),
                     // Four unscaled channels: twelve rows a spring, the largest ring.
-                    StencilRunner::new::<FourChannels>(&sys, stencil).whole_blocks()
-                } else {
-                    StencilRunner::new::<SpringForceRows>(&sys, stencil).whole_blocks()
+                    Method::FourChannels => StencilRunner::new::<FourChannels>(&sys, stencil).whole_blocks(),
+                    Method::ChangesItsRows => StencilRunner::new::<ChangesItsRows>(&sys, stencil).whole_blocks(),
                 }
             })
         };
-        assert!(whole("warp-cloth-32", false), "32 wide");
-        assert!(!whole("warp-cloth-64", false), "64 wide, a 35 KB ring that fits the L1");
-        assert!(whole("cloth-64x12", true), "64 wide, a 138 KB ring, 12 rows");
-        assert!(!whole("warp-cloth-64", true), "64 × 64 with four channels: 2.9 MB");
-        assert!(!whole("warp-cloth-128", false), "128 × 128: 1.9 MB");
+        assert!(whole("warp-cloth-32", Method::Reference), "32 wide");
+        assert!(whole("cloth-48x48", Method::Reference), "48 wide, a 22 KB ring, kept: 0.5 MB");
+        assert!(whole("warp-cloth-64", Method::Reference), "64 wide, a 35 KB ring, kept: 0.95 MB");
+        assert!(!whole("cloth-80x80", Method::Reference), "80 wide, a 43 KB ring, kept but 1.5 MB");
+        assert!(!whole("cloth-48x48", Method::ChangesItsRows), "48 wide, a 22 KB ring, not kept");
+        assert!(whole("cloth-64x12", Method::FourChannels), "64 wide, a 138 KB ring, 12 rows");
+        assert!(!whole("warp-cloth-64", Method::FourChannels), "64 × 64 with four channels: 2.9 MB");
+        assert!(!whole("warp-cloth-128", Method::Reference), "128 × 128: 1.9 MB");
+    }
+
+    /// A method with the reference's channel counts whose load changes its rows (as the
+    /// averaged assembly's does), so that its blocks cannot keep their state.
+    struct ChangesItsRows;
+
+    impl RowMethod for ChangesItsRows {
+        const RING_HOLDS_STATE: bool = false;
+        const CHANNELS: usize = 1;
+        const END_CHANNEL: usize = 0;
+        const SUMS: usize = 1;
+        fn spring_row(
+            &self,
+            _: usize,
+            _: &StateRow,
+            _: &StateRow,
+            _: std::ops::Range<usize>,
+            _: usize,
+            _: &mut [&mut [f64]],
+            _: Option<&mut f64>,
+        ) {
+            unreachable!("only sized")
+        }
+        #[allow(clippy::too_many_arguments)]
+        fn update_row(
+            &self,
+            _: &System,
+            _: f64,
+            _: usize,
+            _: Columns<'_>,
+            _: &[Vec<f64>],
+            _: &mut [DVec3],
+            _: &mut [DVec3],
+        ) {
+            unreachable!("only sized")
+        }
     }
 
     /// A method with the averaged assembly's channel counts, for sizing its scratch.

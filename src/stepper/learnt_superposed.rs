@@ -42,7 +42,7 @@
 //! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
 //! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, Columns, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, ColumnsMut, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
@@ -441,31 +441,83 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
         let ps = &system.particles;
         let range = first..first + w;
         let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
-        let g = system.gravity;
         let next_v = &mut next_v[..w];
         let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
         let (x0, y0, z0, vx0, vy0, vz0) = (&x0[..w], &y0[..w], &z0[..w], &vx0[..w], &vy0[..w], &vz0[..w]);
         let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
         let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
-        let dt2 = dt * dt;
         for c in 0..w {
-            let inv = inv_mass[c];
-            let e = ext[c];
-            let scale = self.training_mass * inv;
-            let (ax, ay, az) = (g.x + inv * e.x, g.y + inv * e.y, g.z + inv * e.z);
-            let (v0x, v0y, v0z) = (vx0[c], vy0[c], vz0[c]);
-            let dvx = scale * tx[c] + dt * ax;
-            let dvy = scale * ty[c] + dt * ay;
-            let dvz = scale * tz[c] + dt * az;
-            let dxx = dt * v0x + scale * sx[c] + dt2 * ax;
-            let dxy = dt * v0y + scale * sy[c] + dt2 * ay;
-            let dxz = dt * v0z + scale * sz[c] + dt2 * az;
-            let moved = DVec3::new(x0[c] + dxx, y0[c] + dxy, z0[c] + dxz);
-            let kicked = DVec3::new(v0x + dvx, v0y + dvy, v0z + dvz);
-            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(v0x, v0y, v0z));
-            let pinned = inv == 0.0;
-            next_x[c] = if pinned { old_x } else { moved };
-            next_v[c] = if pinned { old_v } else { kicked };
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let sums = (DVec3::new(sx[c], sy[c], sz[c]), DVec3::new(tx[c], ty[c], tz[c]));
+            (next_x[c], next_v[c]) = self.next_particle(system.gravity, dt, x, v, sums, inv_mass[c], ext[c]);
+        }
+    }
+
+    /// [`SuperposedRows::update_row`], the next state also stored over `state`, from the same
+    /// registers.
+    #[inline(always)]
+    fn update_row_kept(
+        &self,
+        system: &System,
+        dt: f64,
+        first: usize,
+        state: ColumnsMut<'_>,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let ps = &system.particles;
+        let range = first..first + w;
+        let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0) = (&mut x0[..w], &mut y0[..w], &mut z0[..w]);
+        let (vx0, vy0, vz0) = (&mut vx0[..w], &mut vy0[..w], &mut vz0[..w]);
+        let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
+        let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
+        for c in 0..w {
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let sums = (DVec3::new(sx[c], sy[c], sz[c]), DVec3::new(tx[c], ty[c], tz[c]));
+            let (x, v) = self.next_particle(system.gravity, dt, x, v, sums, inv_mass[c], ext[c]);
+            (next_x[c], next_v[c]) = (x, v);
+            (x0[c], y0[c], z0[c]) = (x.x, x.y, x.z);
+            (vx0[c], vy0[c], vz0[c]) = (v.x, v.y, v.z);
+        }
+    }
+}
+
+impl<M: SpringModel> SuperposedRows<'_, M> {
+    /// [`superposed_update`] of one particle, axis by axis: its state `(x, v)` after the step,
+    /// from its state before, its sums `(s, t)` of the spring terms of `Δe` and `Δv`, its
+    /// inverse mass and its external force. A pinned particle (`inv_mass = 0`) keeps its state.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn next_particle(
+        &self,
+        g: DVec3,
+        dt: f64,
+        x: DVec3,
+        v: DVec3,
+        (s, t): (DVec3, DVec3),
+        inv: f64,
+        e: DVec3,
+    ) -> (DVec3, DVec3) {
+        let dt2 = dt * dt;
+        let scale = self.training_mass * inv;
+        let (ax, ay, az) = (g.x + inv * e.x, g.y + inv * e.y, g.z + inv * e.z);
+        let dvx = scale * t.x + dt * ax;
+        let dvy = scale * t.y + dt * ay;
+        let dvz = scale * t.z + dt * az;
+        let dxx = dt * v.x + scale * s.x + dt2 * ax;
+        let dxy = dt * v.y + scale * s.y + dt2 * ay;
+        let dxz = dt * v.z + scale * s.z + dt2 * az;
+        let moved = DVec3::new(x.x + dxx, x.y + dxy, x.z + dxz);
+        let kicked = DVec3::new(v.x + dvx, v.y + dvy, v.z + dvz);
+        if inv == 0.0 {
+            (x, v)
+        } else {
+            (moved, kicked)
         }
     }
 }

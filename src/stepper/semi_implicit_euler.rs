@@ -24,7 +24,7 @@
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
 
-use super::grid_stencil::{self, Columns, GridStencil, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::{StageTimes, StateBounds, Stepper};
 use crate::error::{Error, Result};
@@ -363,18 +363,63 @@ impl RowMethod for SpringForceRows {
         let [fx, fy, fz] = sums else { unreachable!("one sum") };
         let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
         for c in 0..w {
-            let (m, inv) = (mass[c], inv_mass[c]);
-            let e = ext[c];
-            let kick = dt * inv;
-            let vx = vx0[c] + kick * ((fx[c] + m * g.x) + e.x);
-            let vy = vy0[c] + kick * ((fy[c] + m * g.y) + e.y);
-            let vz = vz0[c] + kick * ((fz[c] + m * g.z) + e.z);
-            let moved = DVec3::new(x0[c] + dt * vx, y0[c] + dt * vy, z0[c] + dt * vz);
-            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
-            let pinned = inv == 0.0;
-            next_x[c] = if pinned { old_x } else { moved };
-            next_v[c] = if pinned { old_v } else { DVec3::new(vx, vy, vz) };
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let f = DVec3::new(fx[c], fy[c], fz[c]);
+            (next_x[c], next_v[c]) = next_particle(g, dt, x, v, f, mass[c], inv_mass[c], ext[c]);
         }
+    }
+
+    /// [`SpringForceRows::update_row`], the next state also stored over `state`, from the same
+    /// registers.
+    #[inline(always)]
+    fn update_row_kept(
+        &self,
+        system: &System,
+        dt: f64,
+        first: usize,
+        state: ColumnsMut<'_>,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let ps = &system.particles;
+        let range = first..first + w;
+        let (mass, inv_mass, ext) = (&ps.mass[range.clone()], &ps.inv_mass[range.clone()], &ps.external_force[range]);
+        let g = system.gravity;
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0) = (&mut x0[..w], &mut y0[..w], &mut z0[..w]);
+        let (vx0, vy0, vz0) = (&mut vx0[..w], &mut vy0[..w], &mut vz0[..w]);
+        let [fx, fy, fz] = sums else { unreachable!("one sum") };
+        let (fx, fy, fz) = (&fx[..w], &fy[..w], &fz[..w]);
+        for c in 0..w {
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let f = DVec3::new(fx[c], fy[c], fz[c]);
+            let (x, v) = next_particle(g, dt, x, v, f, mass[c], inv_mass[c], ext[c]);
+            (next_x[c], next_v[c]) = (x, v);
+            (x0[c], y0[c], z0[c]) = (x.x, x.y, x.z);
+            (vx0[c], vy0[c], vz0[c]) = (v.x, v.y, v.z);
+        }
+    }
+}
+
+/// The semi-implicit Euler step of one particle, axis by axis, as the simple path takes it:
+/// `v' = v + (Δt/m)·((f + m g) + f_ext)`, `x' = x + Δt v'`, from its state `(x, v)`, its spring
+/// force `f`, its mass, inverse mass and external force. A pinned particle (`inv_mass = 0`)
+/// keeps its state.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn next_particle(g: DVec3, dt: f64, x: DVec3, v: DVec3, f: DVec3, m: f64, inv: f64, e: DVec3) -> (DVec3, DVec3) {
+    let kick = dt * inv;
+    let vx = v.x + kick * ((f.x + m * g.x) + e.x);
+    let vy = v.y + kick * ((f.y + m * g.y) + e.y);
+    let vz = v.z + kick * ((f.z + m * g.z) + e.z);
+    let moved = DVec3::new(x.x + dt * vx, x.y + dt * vy, x.z + dt * vz);
+    if inv == 0.0 {
+        (x, v)
+    } else {
+        (moved, DVec3::new(vx, vy, vz))
     }
 }
 

@@ -63,3 +63,43 @@ pub fn run_frames(
     });
     sys
 }
+
+/// What a user may do to a system between two frames: here, move every particle and change
+/// its velocity a little, differently for each frame `k`.
+pub fn nudge(sys: &mut System, k: usize) {
+    for p in 0..sys.len() {
+        let t = (p + 31 * k) as f64;
+        sys.particles.position[p] += 1e-3 * DVec3::new((t * 0.19).sin(), (t * 0.53).cos(), 0.5);
+        sys.particles.velocity[p] *= 0.5;
+    }
+}
+
+/// [`run_frames`] with [`nudge`] before every frame but the first (through [`Stepper::steps`]
+/// when `framed`, single steps otherwise).
+pub fn run_nudged_frames(
+    mut stepper: impl Stepper,
+    mut sys: System,
+    dt: f64,
+    frames: usize,
+    substeps: usize,
+    threads: usize,
+    framed: bool,
+) -> System {
+    let pool = thread_pool(threads).unwrap();
+    pool.install(|| {
+        stepper.prepare(&sys, dt).unwrap();
+        for k in 0..frames {
+            if k > 0 {
+                nudge(&mut sys, k);
+            }
+            if framed {
+                stepper.steps(&mut sys, dt, substeps);
+            } else {
+                for _ in 0..substeps {
+                    stepper.step(&mut sys, dt);
+                }
+            }
+        }
+    });
+    sys
+}
