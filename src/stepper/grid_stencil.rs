@@ -40,6 +40,11 @@
 //! all the block's rows, laid end to end as one long row, instead of once per row, so that a
 //! 32-wide row does not pay each stage's fixed cost (the divider's pipeline filling, a gather
 //! pass's set-up) 32 times per block. The same terms and sums in the same order: the same bits.
+//! Within the steps of a frame ([`StencilRunner::steps_within`]) such a block keeps its state
+//! in its scratch ([`RowMethod::update_row_kept`]): each update writes its rows' next state
+//! there as well as into the next state buffer, and the next step loads only its halo rows,
+//! its neighbours'. Blocks that keep their state are therefore stepped whole up to
+//! [`WHOLE_BLOCK_KEPT_MAX_BYTES`] whatever their rows' width.
 //!
 //! # Why it gives the reference's bits
 //!
