@@ -398,7 +398,7 @@ pub trait RowMethod: Sync {
     /// [`RowMethod::RING_HOLDS_STATE`]). `system` gives everything else (masses, pins,
     /// forces); its own positions and velocities are not to be read.
     #[inline(always)]
-    fn adjust_row(&self, _system: &System, _dt: f64, _first: usize, _n: usize, _row: &mut StateRow) {}
+    fn adjust_row(&self, _system: &System, _dt: f64, _first: usize, _row: ColumnsMut<'_>) {}
 
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
     /// [`RowMethod::TERM_ROWS`] rows (channel-major then axis, or the scalars and then `u` with
@@ -453,11 +453,12 @@ pub trait RowMethod: Sync {
         next_v: &mut [DVec3],
     );
 
-    /// Stage 4 of a block stepped whole that keeps its state between the steps of a frame
-    /// (only for a method that [`RowMethod::RING_HOLDS_STATE`]): [`RowMethod::update_row`], with
-    /// the next state also written over `state`, where the next step's springs read it instead
-    /// of loading it again. The default writes it back from `next_x` and `next_v`; a method
-    /// overrides it to store it from its update's registers, in the same pass.
+    /// Stage 4 of a block stepped whole that keeps its state between the steps of a frame:
+    /// [`RowMethod::update_row`], with the next state also written over `state` as the next
+    /// step's load would leave it (after [`RowMethod::adjust_row`]), where that step's springs
+    /// read it instead of loading it again. The default writes it back from `next_x` and
+    /// `next_v` and adjusts it; a method may override it to store it from its update's
+    /// registers, in the same pass.
     #[allow(clippy::too_many_arguments)]
     fn update_row_kept(
         &self,
@@ -475,6 +476,7 @@ pub trait RowMethod: Sync {
             (x[c], y[c], z[c]) = (p.x, p.y, p.z);
             (vx[c], vy[c], vz[c]) = (v.x, v.y, v.z);
         }
+        self.adjust_row(system, dt, first, ([x, y, z], [vx, vy, vz]));
     }
 }
 
@@ -646,17 +648,16 @@ struct WholeBlock {
 impl WholeBlock {
     /// The scratch for blocks of `rows` rows, where a block is stepped whole: it fits
     /// [`WHOLE_BLOCK_MAX_BYTES`], and its rows are short ([`WHOLE_BLOCK_SHORT_ROW`]), or their
-    /// ring would not fit in the L1 cache, or the block keeps its state between steps
-    /// (`keeps_state`, a method whose rows hold the state as it is) and its scratch fits
-    /// [`WHOLE_BLOCK_KEPT_MAX_BYTES`].
-    fn for_block(stencil: &GridStencil, term_rows: usize, sums: usize, keeps_state: bool, rows: usize) -> Option<Self> {
+    /// ring would not fit in the L1 cache, or its scratch fits [`WHOLE_BLOCK_KEPT_MAX_BYTES`]
+    /// (a block stepped whole keeps its state between the steps of a frame).
+    fn for_block(stencil: &GridStencil, term_rows: usize, sums: usize, rows: usize) -> Option<Self> {
         let w = stencil.width;
         let shape = WholeShape::of(stencil, term_rows, rows);
         let values = shape.springs + 6 * shape.state + (sums * 3 + 1) * rows * w;
         let ring = RING * shape.planes * padded(w);
         let size = std::mem::size_of::<f64>();
         let bytes = values * size;
-        let kept = keeps_state && bytes <= WHOLE_BLOCK_KEPT_MAX_BYTES;
+        let kept = bytes <= WHOLE_BLOCK_KEPT_MAX_BYTES;
         (bytes <= WHOLE_BLOCK_MAX_BYTES && (w <= WHOLE_BLOCK_SHORT_ROW || ring * size > L1_BYTES || kept))
             .then(|| WholeBlock::new(stencil, term_rows, sums, rows))
     }
@@ -773,7 +774,7 @@ impl BlockScratch {
         let stream = state_bytes >= STREAM_MIN_BYTES;
         let ring_slots = ring_slot_table(stencil, false);
         BlockScratch {
-            whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, !unchanged_rows, rows) },
+            whole: if stream { None } else { WholeBlock::for_block(stencil, term_rows, sums, rows) },
             stream,
             out_x: vec![DVec3::ZERO; w],
             out_v: vec![DVec3::ZERO; w],
@@ -2151,7 +2152,7 @@ fn whole_block_rows<K: RowMethod>(
     wide.gather_block::<K>(stencil, halo, rows.clone(), whole, wide.0);
     clock.lap(GATHER);
     let own = (rows.start - halo) * w..(rows.end - halo) * w;
-    if whole.keep && K::RING_HOLDS_STATE {
+    if whole.keep {
         let own = whole.state.columns_mut(own);
         wide.update_row_kept(method, system, dt, rows.start * w, own, &whole.sums, next_x, next_v);
         // Every own row is updated before the next step's springs (in one call or several).
@@ -2181,8 +2182,7 @@ fn load_block<K: RowMethod>(
 ) {
     block.load_span_at(state, first - state_first, n, at);
     if !K::RING_HOLDS_STATE {
-        debug_assert_eq!(at, 0, "a method that changes its rows loads them whole");
-        method.adjust_row(system, dt, first, n, block);
+        method.adjust_row(system, dt, first, block.columns_mut(at..at + n));
     }
 }
 
@@ -2548,7 +2548,7 @@ fn load_row<K: RowMethod>(
         if let Some(copy) = unchanged {
             copy.copy_from(row, w);
         }
-        method.adjust_row(system, dt, r * w, w, row);
+        method.adjust_row(system, dt, r * w, row.columns_mut(0..w));
     }
 }
 
@@ -3399,8 +3399,8 @@ mod tests {
     }
 
     /// Which blocks are stepped whole: short rows that fit, wider rows whose ring would leave
-    /// the L1 cache, and blocks that keep their state and fit
-    /// [`WHOLE_BLOCK_KEPT_MAX_BYTES`]; never a grid too large for the L2 cache.
+    /// the L1 cache, and any block whose scratch fits [`WHOLE_BLOCK_KEPT_MAX_BYTES`]; never a
+    /// grid too large for the L2 cache.
     #[test]
     fn small_blocks_with_short_rows_a_large_ring_or_a_kept_state_are_stepped_whole() {
         use crate::stepper::semi_implicit_euler::SpringForceRows;
@@ -3409,7 +3409,6 @@ mod tests {
         enum Method {
             Reference,
             FourChannels,
-            ChangesItsRows,
         }
         let whole = |name: &str, method: Method| {
             let sys = cloth(name);
@@ -3419,7 +3418,6 @@ mod tests {
                     Method::Reference => StencilRunner::new::<SpringForceRows>(&sys, stencil).whole_blocks(),
                     // Four unscaled channels: twelve rows a spring, the largest ring.
                     Method::FourChannels => StencilRunner::new::<FourChannels>(&sys, stencil).whole_blocks(),
-                    Method::ChangesItsRows => StencilRunner::new::<ChangesItsRows>(&sys, stencil).whole_blocks(),
                 }
             })
         };
@@ -3427,46 +3425,9 @@ mod tests {
         assert!(whole("cloth-48x48", Method::Reference), "48 wide, a 22 KB ring, kept: 0.5 MB");
         assert!(whole("warp-cloth-64", Method::Reference), "64 wide, a 35 KB ring, kept: 0.95 MB");
         assert!(!whole("cloth-80x80", Method::Reference), "80 wide, a 43 KB ring, kept but 1.5 MB");
-        assert!(!whole("cloth-48x48", Method::ChangesItsRows), "48 wide, a 22 KB ring, not kept");
         assert!(whole("cloth-64x12", Method::FourChannels), "64 wide, a 138 KB ring, 12 rows");
         assert!(!whole("warp-cloth-64", Method::FourChannels), "64 × 64 with four channels: 2.9 MB");
         assert!(!whole("warp-cloth-128", Method::Reference), "128 × 128: 1.9 MB");
-    }
-
-    /// A method with the reference's channel counts whose load changes its rows (as the
-    /// averaged assembly's does), so that its blocks cannot keep their state.
-    struct ChangesItsRows;
-
-    impl RowMethod for ChangesItsRows {
-        const RING_HOLDS_STATE: bool = false;
-        const CHANNELS: usize = 1;
-        const END_CHANNEL: usize = 0;
-        const SUMS: usize = 1;
-        fn spring_row(
-            &self,
-            _: usize,
-            _: &StateRow,
-            _: &StateRow,
-            _: std::ops::Range<usize>,
-            _: usize,
-            _: &mut [&mut [f64]],
-            _: Option<&mut f64>,
-        ) {
-            unreachable!("only sized")
-        }
-        #[allow(clippy::too_many_arguments)]
-        fn update_row(
-            &self,
-            _: &System,
-            _: f64,
-            _: usize,
-            _: Columns<'_>,
-            _: &[Vec<f64>],
-            _: &mut [DVec3],
-            _: &mut [DVec3],
-        ) {
-            unreachable!("only sized")
-        }
     }
 
     /// A method with the averaged assembly's channel counts, for sizing its scratch.

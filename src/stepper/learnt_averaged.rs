@@ -42,7 +42,7 @@
 //! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, Columns, RowMethod, StateRow, StencilRunner};
+use super::grid_stencil::{self, Columns, ColumnsMut, RowMethod, StateRow, StencilRunner};
 use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
@@ -435,14 +435,14 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
     /// The row's state after the external step: `v ← v + Δt (g + f_ext/m)`, `x ← x + Δt v`
     /// (the operations of [`external_step`]; pinned particles keep theirs).
     #[inline(always)]
-    fn adjust_row(&self, system: &System, dt: f64, first: usize, w: usize, row: &mut StateRow) {
+    fn adjust_row(&self, system: &System, dt: f64, first: usize, row: ColumnsMut<'_>) {
+        let ([x, y, z], [vx, vy, vz]) = row;
+        let w = x.len();
         let ps = &system.particles;
         let range = first..first + w;
         let (inv_mass, ext) = (&ps.inv_mass[range.clone()], &ps.external_force[range]);
         let g = system.gravity;
-        let [x, y, z] = &mut row.x;
-        let [vx, vy, vz] = &mut row.v;
-        let (x, y, z, vx, vy, vz) = (&mut x[..w], &mut y[..w], &mut z[..w], &mut vx[..w], &mut vy[..w], &mut vz[..w]);
+        let (y, z, vx, vy, vz) = (&mut y[..w], &mut z[..w], &mut vx[..w], &mut vy[..w], &mut vz[..w]);
         // Every particle computed, and a pinned one's state kept by selects instead of a branch
         // per particle (measured: 2.7 % off the one-thread 128² averaged step); on AVX-512F, in
         // intrinsics for all but the last `w % 8` columns.
@@ -457,14 +457,10 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         #[cfg(not(target_arch = "x86_64"))]
         let done = 0;
         for c in done..w {
-            let (inv, e) = (inv_mass[c], ext[c]);
-            let moving = inv != 0.0;
-            let kicked =
-                [vx[c] + dt * (g.x + inv * e.x), vy[c] + dt * (g.y + inv * e.y), vz[c] + dt * (g.z + inv * e.z)];
-            let moved = [x[c] + dt * kicked[0], y[c] + dt * kicked[1], z[c] + dt * kicked[2]];
-            let pick = |new: f64, old: f64| if moving { new } else { old };
-            (vx[c], vy[c], vz[c]) = (pick(kicked[0], vx[c]), pick(kicked[1], vy[c]), pick(kicked[2], vz[c]));
-            (x[c], y[c], z[c]) = (pick(moved[0], x[c]), pick(moved[1], y[c]), pick(moved[2], z[c]));
+            let (p, v) = (DVec3::new(x[c], y[c], z[c]), DVec3::new(vx[c], vy[c], vz[c]));
+            let (p, v) = external_step_of(g, dt, p, v, inv_mass[c], ext[c]);
+            (x[c], y[c], z[c]) = (p.x, p.y, p.z);
+            (vx[c], vy[c], vz[c]) = (v.x, v.y, v.z);
         }
     }
 
@@ -536,14 +532,75 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
         let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
         for c in 0..w {
-            let k = inv_n[c];
-            let (old_x, old_v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
-            let moved = DVec3::new(x0[c] + sx[c] * k, y0[c] + sy[c] * k, z0[c] + sz[c] * k);
-            let sped = DVec3::new(vx0[c] + tx[c] * k, vy0[c] + ty[c] * k, vz0[c] + tz[c] * k);
-            let pinned = inv_mass[c] == 0.0;
-            next_x[c] = if pinned { old_x } else { moved };
-            next_v[c] = if pinned { old_v } else { sped };
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let sums = (DVec3::new(sx[c], sy[c], sz[c]), DVec3::new(tx[c], ty[c], tz[c]));
+            (next_x[c], next_v[c]) = averaged_step_of(x, v, sums, inv_n[c], inv_mass[c]);
         }
+    }
+
+    /// [`AveragedRows::update_row`], with the next step's external step of the new state (as
+    /// [`AveragedRows::adjust_row`] would apply it when loading it) stored over `state`, from
+    /// the same registers.
+    #[inline(always)]
+    fn update_row_kept(
+        &self,
+        system: &System,
+        dt: f64,
+        first: usize,
+        state: ColumnsMut<'_>,
+        sums: &[Vec<f64>],
+        next_x: &mut [DVec3],
+        next_v: &mut [DVec3],
+    ) {
+        let w = next_x.len();
+        let ps = &system.particles;
+        let range = first..first + w;
+        let (inv_mass, ext, inv_n) =
+            (&ps.inv_mass[range.clone()], &ps.external_force[range.clone()], &self.inv_valence[range]);
+        let g = system.gravity;
+        let next_v = &mut next_v[..w];
+        let ([x0, y0, z0], [vx0, vy0, vz0]) = state;
+        let (x0, y0, z0) = (&mut x0[..w], &mut y0[..w], &mut z0[..w]);
+        let (vx0, vy0, vz0) = (&mut vx0[..w], &mut vy0[..w], &mut vz0[..w]);
+        let [sx, sy, sz, tx, ty, tz] = sums else { unreachable!("two sums") };
+        let (sx, sy, sz, tx, ty, tz) = (&sx[..w], &sy[..w], &sz[..w], &tx[..w], &ty[..w], &tz[..w]);
+        for c in 0..w {
+            let (x, v) = (DVec3::new(x0[c], y0[c], z0[c]), DVec3::new(vx0[c], vy0[c], vz0[c]));
+            let sums = (DVec3::new(sx[c], sy[c], sz[c]), DVec3::new(tx[c], ty[c], tz[c]));
+            let (x, v) = averaged_step_of(x, v, sums, inv_n[c], inv_mass[c]);
+            (next_x[c], next_v[c]) = (x, v);
+            let (x, v) = external_step_of(g, dt, x, v, inv_mass[c], ext[c]);
+            (x0[c], y0[c], z0[c]) = (x.x, x.y, x.z);
+            (vx0[c], vy0[c], vz0[c]) = (v.x, v.y, v.z);
+        }
+    }
+}
+
+/// The external semi-implicit Euler step of one particle, axis by axis: `v ← v + Δt (g +
+/// f_ext/m)`, `x ← x + Δt v` (the operations of [`external_step`]); a pinned particle
+/// (`inv_mass = 0`) keeps its state.
+#[inline(always)]
+fn external_step_of(g: DVec3, dt: f64, x: DVec3, v: DVec3, inv: f64, e: DVec3) -> (DVec3, DVec3) {
+    let kicked = DVec3::new(v.x + dt * (g.x + inv * e.x), v.y + dt * (g.y + inv * e.y), v.z + dt * (g.z + inv * e.z));
+    let moved = DVec3::new(x.x + dt * kicked.x, x.y + dt * kicked.y, x.z + dt * kicked.z);
+    if inv != 0.0 {
+        (moved, kicked)
+    } else {
+        (x, v)
+    }
+}
+
+/// [`average`] of one particle's sums `(s, t)` of its springs' `Δe` and `Δv` terms applied to
+/// its state after the external step, axis by axis, with `1/n` of its `n` springs; a pinned
+/// particle (`inv_mass = 0`) keeps its state.
+#[inline(always)]
+fn averaged_step_of(x: DVec3, v: DVec3, (s, t): (DVec3, DVec3), inv_n: f64, inv_mass: f64) -> (DVec3, DVec3) {
+    let moved = DVec3::new(x.x + s.x * inv_n, x.y + s.y * inv_n, x.z + s.z * inv_n);
+    let sped = DVec3::new(v.x + t.x * inv_n, v.y + t.y * inv_n, v.z + t.z * inv_n);
+    if inv_mass == 0.0 {
+        (x, v)
+    } else {
+        (moved, sped)
     }
 }
 
