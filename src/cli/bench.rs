@@ -44,7 +44,9 @@ pub struct Args {
     json: bool,
     /// Also measure the bounds of a step: the memory bandwidth (a large copy), the divider (a
     /// square root and a division per spring) and the caches' read and write bandwidth (buffers
-    /// of 16 to 256 KiB, the sizes of the spring rings), and print them.
+    /// of 16 to 256 KiB, the sizes of the spring rings), and print them; on one thread, and on
+    /// the most threads asked for at once (`at_once` in --json), with what those threads give
+    /// together over one.
     #[arg(long)]
     bandwidth: bool,
     /// Check every step's state as `simulate` does (non-finite values, speed, stretch), with
