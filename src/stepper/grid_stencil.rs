@@ -635,9 +635,9 @@ struct WholeBlock {
     /// Zeros as long as a sum row: an entry of the stencil's order that a group lacks.
     zeros: Vec<f64>,
     /// Whether the update writes the next state of the block's own rows back into `state`
-    /// too, for the next step of the same frame (for a method whose rows hold the state as it
-    /// is, [`RowMethod::RING_HOLDS_STATE`]): set for [`StencilRunner::steps_within`], where
-    /// more steps follow, not for [`StencilRunner::step`].
+    /// too, as the next step of the same frame loads it ([`RowMethod::update_row_kept`]): set
+    /// for [`StencilRunner::steps_within`], where more steps follow, not for
+    /// [`StencilRunner::step`].
     keep: bool,
     /// Whether `state`'s own rows hold the state the next step reads, written back by the
     /// step before: that step loads only the halo rows, its neighbours' (the same values as
