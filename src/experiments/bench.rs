@@ -651,30 +651,11 @@ fn copy_seconds(src: &[f64], dst: &mut [f64]) -> f64 {
     t.elapsed().as_secs_f64()
 }
 
-/// Memory bandwidth of a large copy (a STREAM-like "copy" kernel): bytes read plus bytes
-/// written per second, best of `repeats`, on the current thread. `bytes` is the size of each
-/// of the two buffers.
-#[must_use]
-pub fn copy_bandwidth(bytes: usize, repeats: usize) -> f64 {
-    let n = (bytes / 8).max(1);
-    let src: Vec<f64> = (0..n).map(|i| i as f64).collect();
-    let mut dst = vec![0.0f64; n];
-    let best = (0..repeats.max(1)).map(|_| copy_seconds(&src, &mut dst)).fold(f64::INFINITY, f64::min);
-    2.0 * (n * 8) as f64 / best
-}
-
-/// Bandwidth of the caches: bytes per second read (a sum over a buffer of `bytes`) and
-/// written (the buffer filled), best of `repeats` passes of about 64 MiB each, on the current
-/// thread, with the widest vectors the stencil's stages use (AVX-512F where the CPU has it).
-/// A buffer the size of a stencil's spring ring (tens to hundreds of KiB) measures what its
-/// spring stage's stores and its gather's loads can reach.
-#[must_use]
-pub fn cache_bandwidth(bytes: usize, repeats: usize) -> (f64, f64) {
-    let c = caches(1, bytes, repeats);
-    (c.read_bytes_per_s, c.write_bytes_per_s)
-}
-
-/// [`cache_bandwidth`] on `threads` threads at once, each on a buffer of its own.
+/// Bandwidth of the caches on `threads` threads at once, each on a buffer of its own of
+/// `bytes`: bytes per second read (a sum over the buffer) and written (the buffer filled), best
+/// of `repeats` passes of about 64 MiB each, with the widest vectors the stencil's stages use
+/// (AVX-512F where the CPU has it). A buffer the size of a stencil's spring ring (tens to
+/// hundreds of KiB) measures what its spring stage's stores and its gather's loads can reach.
 fn caches(threads: usize, bytes: usize, repeats: usize) -> CacheBandwidth {
     let n = (bytes / 8).next_multiple_of(CACHE_LANES).max(CACHE_LANES);
     let passes = ((64 << 20) / (n * 8)).max(1);
@@ -689,7 +670,10 @@ fn caches(threads: usize, bytes: usize, repeats: usize) -> CacheBandwidth {
     CacheBandwidth { buffer_bytes: n * 8, read_bytes_per_s: moved / read, write_bytes_per_s: moved / write }
 }
 
-/// [`sqrt_div_seconds`] on `threads` threads at once.
+/// The divider bound of a spring on `threads` threads at once: seconds per `1/√x` evaluated
+/// as one square root and one division (what [`crate::forces::spring_force`] does per spring,
+/// and what the divider serialises), best of `repeats` passes over 8192 values. Every other
+/// operation of a spring can overlap with these; they cannot overlap with each other.
 fn divider(threads: usize, repeats: usize) -> [f64; 1] {
     slowest_of_best(threads, repeats, || {
         let x: Vec<f64> = (0..SQRT_DIV_VALUES).map(|i| 1.0 + i as f64 * 1e-3).collect();
@@ -697,7 +681,7 @@ fn divider(threads: usize, repeats: usize) -> [f64; 1] {
         move || [sqrt_div_pass(&x, &mut out)]
     })
 }
-/// Independent partial sums of [`cache_bandwidth`]'s read pass, so that the loads, not the
+/// Independent partial sums of [`caches`]'s read pass, so that the loads, not the
 /// additions' latency, bound it.
 const CACHE_LANES: usize = 32;
 
@@ -750,16 +734,6 @@ fn sqrt_div_pass(x: &[f64], out: &mut [f64]) -> f64 {
         std::hint::black_box(&mut *out);
     }
     t.elapsed().as_secs_f64() / (64 * x.len()) as f64
-}
-
-/// The divider bound of a spring: seconds per `1/√x` evaluated as one square root and one
-/// division (what [`crate::forces::spring_force`] does per spring, and what the divider
-/// serialises), best of `repeats` passes over 8192 values on the current thread. Every other
-/// operation of a spring can overlap with these; they cannot overlap with each other.
-#[must_use]
-pub fn sqrt_div_seconds(repeats: usize) -> f64 {
-    let [best] = divider(1, repeats);
-    best
 }
 
 #[cfg(test)]
@@ -820,7 +794,7 @@ mod tests {
 
     #[test]
     fn cache_bandwidth_is_positive_and_finite() {
-        let (read, write) = cache_bandwidth(32 << 10, 1);
+        let CacheBandwidth { read_bytes_per_s: read, write_bytes_per_s: write, .. } = caches(1, 32 << 10, 1);
         assert!(read.is_finite() && read > 0.0 && write.is_finite() && write > 0.0, "{read} {write}");
     }
 
