@@ -137,6 +137,17 @@ fn bad_flags_name_the_value() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("no-such-scene"));
 }
 
+/// A scene that cannot be built fails before the table starts: the error names the field and
+/// its value, and nothing is timed or printed on stdout.
+#[test]
+fn a_bad_scene_fails_before_the_table() {
+    let out = bench(&["--quick", "--scenes", "warp-cloth-32,cloth-0x5"]);
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("cloth.width = 0"), "{stderr}");
+    assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+}
+
 /// The table's `vs msm` column: each method's step over the reference step of the same scene
 /// and thread count in the same run (1.00x for the reference itself), on medians and on minima.
 #[test]

@@ -110,7 +110,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bench::DEFAULT_SCENES.iter().map(|s| (*s).to_owned()).collect()
     };
     for s in &scenes {
-        regcloth::scene::load(s)?; // fail on a bad name before timing anything
+        // Fail on a bad name or field before the table starts.
+        regcloth::scene::load(s)?.build()?;
     }
     let methods = if args.methods.is_empty() { Method::DEFAULT.to_vec() } else { args.methods.clone() };
     let threads = parse_threads(&args.threads)?;
