@@ -60,7 +60,7 @@ fn guarded_cases_say_so() {
     }
     assert_eq!(text.lines().count(), 2);
     let table = String::from_utf8(quick_warp_cloth_32("1", &["--guarded"]).stdout).unwrap();
-    assert!(table.starts_with("guarded: every step's state is checked"), "{table}");
+    assert!(table.lines().nth(1).is_some_and(|l| l.starts_with("guarded: every step's state is checked")), "{table}");
 }
 
 /// `--stages` adds the stage table (and `stage_ms_per_step` in JSON).
@@ -155,7 +155,7 @@ fn the_table_gives_each_method_its_ratio_to_the_reference() {
     let out = quick_warp_cloth_32("1", &[]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = String::from_utf8(out.stdout).unwrap();
-    let mut lines = text.lines();
+    let mut lines = text.lines().skip(1);
     assert!(lines.next().unwrap().trim_end().ends_with("vs msm  min vs"), "{text}");
     let ratios = |line: &str| -> Vec<f64> {
         let fields: Vec<&str> = line.split_whitespace().collect();
@@ -190,7 +190,7 @@ fn rounds_gather_the_samples_of_every_round() {
     let table = quick_warp_cloth_32("1", &["--rounds", "2"]);
     assert!(table.status.success());
     let text = String::from_utf8(table.stdout).unwrap();
-    assert_eq!(text.lines().count(), 3, "a header and one row per case:\n{text}");
+    assert_eq!(text.lines().count(), 4, "the machine, a header and one row per case:\n{text}");
 }
 
 /// `--bandwidth` measures the bounds first: the memory copy, the divider and the caches.
@@ -213,8 +213,8 @@ fn bandwidth_prints_the_bounds_before_the_cases() {
     assert_eq!(text.lines().count(), 3, "the bounds, then one object per case:\n{text}");
     assert!(bounds["at_once"].is_null(), "one thread asked for, no bounds at once: {bounds}");
     let table = String::from_utf8(quick_warp_cloth_32("1", &["--bandwidth"]).stdout).unwrap();
-    assert!(table.lines().nth(2).is_some_and(|l| l.starts_with("cache bandwidth (read / write")), "{table}");
-    assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("scene ")), "{table}");
+    assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("cache bandwidth (read / write")), "{table}");
+    assert!(table.lines().nth(4).is_some_and(|l| l.starts_with("scene ")), "{table}");
 }
 
 /// With several threads asked for, `--bandwidth` also measures the bounds on the most of them
@@ -232,5 +232,27 @@ fn bandwidth_on_several_threads_also_measures_them_at_once() {
     assert!(at_once["memory_copy_bytes_per_s"].as_f64().is_some_and(|b| b > 0.0 && b.is_finite()), "{bounds}");
     assert_eq!(at_once["cache"].as_array().map(Vec::len), Some(4), "{bounds}");
     let table = String::from_utf8(quick_warp_cloth_32("1,2", &["--bandwidth"]).stdout).unwrap();
-    assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("on 2 threads at once")), "{table}");
+    assert!(table.lines().nth(4).is_some_and(|l| l.starts_with("on 2 threads at once")), "{table}");
+}
+
+/// The machine the cases ran on: the table's first line, and a `machine` object in every JSON
+/// object of a case (its CPU, logical CPUs, the kernels the steppers run, regcloth's version).
+#[test]
+fn the_machine_is_named_in_the_table_and_in_every_case() {
+    let out = quick_warp_cloth_32("1", &["--json"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        let m = &v["machine"];
+        assert!(m["cpu"].as_str().is_some_and(|cpu| !cpu.is_empty()), "{v}");
+        assert!(m["logical_cpus"].as_u64().is_some_and(|n| n >= 1), "{v}");
+        assert!(["avx512f", "avx2", "plain"].contains(&m["kernels"].as_str().unwrap_or("")), "{v}");
+        assert_eq!(m["version"], env!("CARGO_PKG_VERSION"), "{v}");
+        assert_eq!(v["scene"], "warp-cloth-32", "the case's own fields come first, unchanged: {v}");
+    }
+    let table = String::from_utf8(quick_warp_cloth_32("1", &[]).stdout).unwrap();
+    let first = table.lines().next().unwrap_or_default();
+    assert!(first.starts_with("machine: ") && first.contains("logical CPUs") && first.contains("kernels"), "{table}");
+    assert!(first.ends_with(&format!("regcloth {}", env!("CARGO_PKG_VERSION"))), "{table}");
 }

@@ -1,6 +1,7 @@
 //! `regcloth bench`: time the steppers on the benchmark scenes.
 //!
-//! Prints a table, or with `--json` one JSON object per case (one line each). See
+//! Prints the machine (`bench::Machine`), then a table, or with `--json` one JSON object per
+//! case (one line each, with the machine in its `machine` field). See
 //! `regcloth::experiments::bench` for what is timed and how.
 
 use super::progress::Progress;
@@ -39,7 +40,7 @@ pub struct Args {
     /// Few samples on the small scenes only (what CI runs).
     #[arg(long)]
     quick: bool,
-    /// One JSON object per case instead of a table.
+    /// One JSON object per case instead of a table, each with the machine it ran on (CPU, logical CPUs, kernels, version)
     #[arg(long)]
     json: bool,
     /// Also measure the bounds of a step: the memory bandwidth (a large copy), the divider (a
@@ -115,6 +116,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let methods = if args.methods.is_empty() { Method::DEFAULT.to_vec() } else { args.methods.clone() };
     let threads = parse_threads(&args.threads)?;
+    let machine = bench::Machine::detect();
+    if !args.json {
+        println!("machine: {machine}");
+    }
     if args.bandwidth {
         print_bounds(&threads, args.json);
     }
@@ -142,7 +147,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let cases = bench::cases(&scenes, &methods, &threads);
-    let mut table = Table::default();
+    let mut table = Table { machine, one_thread: Vec::new(), reference: Vec::new(), staged: Vec::new() };
     if timing.rounds == 1 {
         // One round: each case as soon as it is timed.
         for case in &cases {
@@ -243,8 +248,9 @@ fn print_bounds(threads: &[usize], json: bool) {
 /// same case on one thread and `vs msm` over the reference step of the same scene and threads
 /// (both [`bench::paired_ratio`]: over several rounds, the median of each round's ratio), and
 /// `min vs` the ratio of the fastest samples, which a loaded host disturbs less.
-#[derive(Default)]
 struct Table {
+    /// Where the cases run (in every JSON object).
+    machine: bench::Machine,
     /// The one-thread results so far.
     one_thread: Vec<bench::CaseResult>,
     /// The reference's results so far.
@@ -256,7 +262,14 @@ impl Table {
     /// Prints one case: its JSON object, or its table row.
     fn emit(&mut self, r: bench::CaseResult, json: bool) -> anyhow::Result<()> {
         if json {
-            println!("{}", serde_json::to_string(&r)?);
+            /// A case's JSON object: its fields, then the machine's.
+            #[derive(serde::Serialize)]
+            struct Line<'a> {
+                #[serde(flatten)]
+                case: &'a bench::CaseResult,
+                machine: &'a bench::Machine,
+            }
+            println!("{}", serde_json::to_string(&Line { case: &r, machine: &self.machine })?);
             return Ok(());
         }
         if r.threads == 1 {
