@@ -212,6 +212,7 @@ fn bandwidth_prints_the_bounds_before_the_cases() {
     }
     assert_eq!(text.lines().count(), 3, "the bounds, then one object per case:\n{text}");
     assert!(bounds["at_once"].is_null(), "one thread asked for, no bounds at once: {bounds}");
+    assert!(bounds["machine"]["logical_cpus"].as_u64().is_some_and(|n| n >= 1), "{bounds}");
     let table = String::from_utf8(quick_warp_cloth_32("1", &["--bandwidth"]).stdout).unwrap();
     assert!(table.lines().nth(3).is_some_and(|l| l.starts_with("cache bandwidth (read / write")), "{table}");
     assert!(table.lines().nth(4).is_some_and(|l| l.starts_with("scene ")), "{table}");

@@ -121,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("machine: {machine}");
     }
     if args.bandwidth {
-        print_bounds(&threads, args.json);
+        print_bounds(&threads, &machine, args.json);
     }
     if !args.json {
         if args.guarded {
@@ -172,7 +172,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Measures and prints what bounds a step ([`bench::Bounds`]): on one thread, and on the
 /// largest thread count of `threads` at once where that is more than one.
-fn print_bounds(threads: &[usize], json: bool) {
+fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) {
     let cache_bytes = CACHE_BUFFERS_KIB.map(|kib| kib << 10);
     let one = bench::Bounds::measure(1, &cache_bytes);
     let most = threads.iter().copied().max().unwrap_or(1);
@@ -200,6 +200,7 @@ fn print_bounds(threads: &[usize], json: bool) {
         };
         let mut bounds = object(&one);
         bounds["at_once"] = many.as_ref().map_or(serde_json::Value::Null, object);
+        bounds["machine"] = serde_json::json!(machine);
         println!("{bounds}");
         return;
     }
