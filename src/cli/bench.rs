@@ -40,7 +40,8 @@ pub struct Args {
     /// Few samples on the small scenes only (what CI runs).
     #[arg(long)]
     quick: bool,
-    /// One JSON object per case instead of a table, each with the machine it ran on (CPU, logical CPUs, kernels, version)
+    /// One JSON object per case instead of a table, each with the machine it ran on (CPU,
+    /// logical CPUs, kernels, version)
     #[arg(long)]
     json: bool,
     /// Also measure the bounds of a step: the memory bandwidth (a large copy), the divider (a
