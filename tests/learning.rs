@@ -162,6 +162,24 @@ fn model_file_round_trips_bit_exactly() {
     assert_eq!(spring.frame().dt, 0.01);
 }
 
+/// The first JSON block of a Markdown file.
+fn first_json_block(markdown: &str) -> &str {
+    let start = markdown.find("```json\n").expect("a JSON block") + "```json\n".len();
+    &markdown[start..start + markdown[start..].find("```").expect("the block's end")]
+}
+
+#[test]
+fn the_documented_model_file_is_what_generate_and_fit_write() {
+    // README and docs/model-format.md show the file of `generate --stiffness 100` then `fit`,
+    // which are the default settings at k = 100 and the default OLS fit.
+    let fit = OlsSettings::default().fit(&generate(&GenerateSettings::for_stiffness(100.0)).unwrap()[0]).unwrap();
+    for doc in ["README.md", "docs/model-format.md"] {
+        let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(doc)).unwrap();
+        let documented = LinearFit::from_json(first_json_block(&text), doc).unwrap();
+        assert_eq!(documented, fit, "{doc}'s model file is not what `fit` writes");
+    }
+}
+
 #[test]
 fn train_linear_learns_the_paper_stiffnesses() {
     let settings = GenerateSettings::default();

@@ -56,3 +56,25 @@ fn measure_rejects_a_bad_force() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("forces[1]") && err.contains("-1"), "{err}");
 }
+
+#[test]
+fn a_model_trained_on_other_springs_is_named_on_stderr_and_still_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name).to_str().unwrap().to_owned();
+    for k in ["100", "250"] {
+        let data = path(&format!("k{k}.csv"));
+        assert!(regcloth(&["generate", "--stiffness", k, "--steps", "50", "--out", &data]).status.success());
+        assert!(regcloth(&["fit", &data, "--out", &path(&format!("k{k}.json"))]).status.success());
+    }
+    let run = |model: &str| regcloth(&["simulate", "paper-cloth-5", "--model", model, "--frames", "2"]);
+    let other = run(&path("k250.json"));
+    assert!(other.status.success(), "{}", String::from_utf8_lossy(&other.stderr));
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(
+        err.contains("note: the learnt spring") && err.contains("k = 250 N/m") && err.contains("(k = 100 N/m"),
+        "{err}"
+    );
+    let same = run(&path("k100.json"));
+    assert!(same.status.success());
+    assert!(!String::from_utf8_lossy(&same.stderr).contains("note:"), "no note when the springs match");
+}

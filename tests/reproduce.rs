@@ -46,6 +46,7 @@ const T1: [&str; 5] = ["k", "method", "k_measured_mean", "k_measured_std", "pape
 const T2: [&str; 6] = ["nodes", "k", "method", "k_measured_mean", "k_measured_std", "paper_k_learnt"];
 const T3: [&str; 7] = ["k", "k_msm", "method", "k_learnt", "ratio", "paper_k_msm", "paper_k_learnt"];
 const ST: [&str; 5] = ["method", "k", "dt", "stable", "steps_completed"];
+const F3: [&str; 6] = ["k", "method", "sag", "rmse_to_reference", "max_distance_to_reference", "diverged_at_step"];
 
 #[test]
 fn files_exist_with_the_exact_columns() {
@@ -53,7 +54,10 @@ fn files_exist_with_the_exact_columns() {
     read_csv("table2.csv", &T2);
     read_csv("table3.csv", &T3);
     read_csv("stability.csv", &ST);
-    for name in ["table1.json", "table2.json", "table3.json", "stability.json", "report.md", "report.html"] {
+    read_csv("figure3.csv", &F3);
+    for name in
+        ["table1.json", "table2.json", "table3.json", "stability.json", "figure3.json", "report.md", "report.html"]
+    {
         assert!(output().join(name).is_file(), "{name} missing");
     }
     for stem in ["table1", "table1_search", "figure2", "figure3", "figure3_large", "stability"] {
@@ -93,6 +97,28 @@ fn table1_msm_equals_k_superposed_equals_k_averaged_above_and_growing() {
         }
     }
     assert_eq!(averaged, ReproduceConfig::small().stiffness.len());
+}
+
+#[test]
+fn figure3_superposed_hangs_like_the_reference_and_averaged_sags_lower() {
+    let rows = read_csv("figure3.csv", &F3);
+    let of = |k: &str, method: &str| {
+        rows.iter()
+            .find(|r| r["k"] == k && r["method"] == method)
+            .unwrap_or_else(|| panic!("no {method} row at k = {k}"))
+    };
+    let ks: Vec<&String> = rows.iter().filter(|r| r["method"] == "msm").map(|r| &r["k"]).collect();
+    assert_eq!(ks.len(), ReproduceConfig::small().figure3.stiffness.len());
+    for k in ks {
+        let (msm, avg, sup) = (of(k, "msm"), of(k, "averaged"), of(k, "superposed"));
+        assert_eq!(f(msm, "rmse_to_reference"), 0.0, "k = {k}");
+        assert!(f(sup, "max_distance_to_reference") < 1e-9, "k = {k}: superposed {:?}", sup);
+        assert!(f(avg, "sag") > 1.5 * f(msm, "sag"), "k = {k}: averaged sag {} against {}", avg["sag"], msm["sag"]);
+        assert!(msm["diverged_at_step"].is_empty() && sup["diverged_at_step"].is_empty(), "k = {k}");
+    }
+    let json: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(output().join("figure3.json")).unwrap()).unwrap();
+    assert_eq!(json.len(), rows.len());
 }
 
 #[test]

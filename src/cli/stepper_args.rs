@@ -35,7 +35,35 @@ pub fn load_model(spec: &str, system: &System, dt: f64) -> anyhow::Result<Linear
     }
     let path = PathBuf::from(spec);
     let fit = LinearFit::load(&path).with_context(|| format!("loading --model {spec}"))?;
+    if let Some(note) = replaced_springs_note(spec, &fit, system) {
+        eprintln!("{note}");
+    }
     Ok(fit.into())
+}
+
+/// A note for stderr where the scene's springs differ from the spring `fit` was trained on:
+/// the learnt spring replaces them (their k and c, and `--stiffness`/`--damping`, then change
+/// the reference alone), which a user who expects a run of the scene's springs should know.
+fn replaced_springs_note(spec: &str, fit: &LinearFit, system: &System) -> Option<String> {
+    let (k, c) = (fit.training.stiffness, fit.training.damping);
+    let sp = &system.springs;
+    let differs = sp.stiffness.iter().any(|&x| x != k) || sp.damping.iter().any(|&x| x != c);
+    let range = |v: &[f64]| {
+        let (lo, hi) = v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        if lo == hi {
+            format!("{lo}")
+        } else {
+            format!("{lo}..{hi}")
+        }
+    };
+    (differs && !sp.is_empty()).then(|| {
+        format!(
+            "note: the learnt spring of {spec} (trained on k = {k} N/m, c = {c} N·s/m) replaces every spring \
+             of the scene (k = {} N/m, c = {} N·s/m)",
+            range(&sp.stiffness),
+            range(&sp.damping)
+        )
+    })
 }
 
 impl StepperArgs {

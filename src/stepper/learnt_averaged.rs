@@ -35,7 +35,10 @@
 //!
 //! [`averaged_increment`] is the simple per-particle form of stage 2, kept as the reference
 //! ([`SimpleLearntAveraged`] steps with it). [`LearntAveraged`] is the fast stepper every
-//! command uses: stage 1 runs in parallel chunks; stage 2 computes each spring's geometry
+//! command uses. On a grid cloth it runs as the row stencil of [`super::grid_stencil`]
+//! ([`Strategy::Stencil`], which [`Strategy::Auto`] takes wherever it applies; AVX-512F
+//! where the CPU has it): no index lists, each spring once, the stages row by row. On other
+//! systems stage 1 runs in parallel chunks; stage 2 computes each spring's geometry
 //! once, with the predictions of both of its ends, into a per-spring buffer that each particle
 //! gathers in adjacency order ([`Strategy::PerSpring`]), or, for scenes whose buffer leaves the
 //! cache, each particle evaluates its own springs ([`Strategy::PerParticle`]); stage 3 is

@@ -36,7 +36,10 @@
 //!
 //! [`superposed_increment`] is the simple per-particle form of the formulas above, kept as
 //! the reference ([`SimpleLearntSuperposed`] steps with it). [`LearntSuperposed`] is the fast
-//! stepper every command uses: each spring is evaluated once into a per-spring buffer and
+//! stepper every command uses. On a grid cloth it runs as the row stencil of
+//! [`super::grid_stencil`] ([`Strategy::Stencil`], which [`Strategy::Auto`] takes wherever it
+//! applies; AVX-512F where the CPU has it). On other systems each spring is evaluated once
+//! into a per-spring buffer and
 //! each particle gathers `±` its terms in adjacency order ([`Strategy::PerSpring`]), or, for
 //! scenes whose buffer leaves the cache, each particle evaluates its own springs
 //! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All

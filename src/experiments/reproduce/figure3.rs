@@ -1,7 +1,7 @@
 //! Figure 3: hanging cloths under gravity, reference beside learnt, and the per-particle
 //! difference on the large mesh. Drawn with plotters as 2D (x–y) projections of the grid.
 
-use super::report::{num, table, Block};
+use super::report::{num, table, write_csv, write_json, Block};
 use super::{plot, scene_system, train, Ctx, Section};
 use crate::error::{Error, Result};
 use crate::experiments::compare::{max_distance, rmse};
@@ -10,6 +10,54 @@ use crate::stepper::{Assembly, Integrator, Stepper};
 use crate::system::System;
 use crate::Simulation;
 use glam::DVec3;
+
+/// One row of `figure3.csv`: a method's final frame on the hanging cloth at one `k`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Row {
+    /// Spring stiffness (and the stiffness the learnt spring was trained on), N/m.
+    pub k: f64,
+    /// `msm` (the reference), `averaged` or `superposed`, as in the tables' files.
+    pub method: String,
+    /// How far the centre particle of the lowest row has dropped, m (`None`: diverged).
+    pub sag: Option<f64>,
+    /// RMSE of the final positions against the reference's, m (0 for the reference).
+    pub rmse_to_reference: Option<f64>,
+    /// Largest distance of a final position to the reference's, m.
+    pub max_distance_to_reference: Option<f64>,
+    /// The step the run diverged at (1-based), if it did.
+    pub diverged_at_step: Option<u64>,
+}
+
+impl Row {
+    /// The row of `method` at `k`, from its final state `run` and the reference's.
+    fn of(sys: &System, k: f64, method: &str, run: &FinalState, reference: &FinalState) -> Self {
+        let (sag, diverged_at_step) = match run {
+            Ok(x) => (Some(sag(sys, x)), None),
+            Err(s) => (None, Some(s + 1)),
+        };
+        let (rmse_to_reference, max_distance_to_reference) = match (reference, run) {
+            (Ok(a), Ok(b)) => (Some(rmse(a, b)), Some(max_distance(a, b))),
+            _ => (None, None),
+        };
+        Row { k, method: method.into(), sag, rmse_to_reference, max_distance_to_reference, diverged_at_step }
+    }
+
+    /// The row's CSV fields (empty where a value is `None`).
+    fn csv(&self) -> Vec<String> {
+        let opt = |v: Option<f64>| v.map_or_else(String::new, |v| format!("{v}"));
+        vec![
+            format!("{}", self.k),
+            self.method.clone(),
+            opt(self.sag),
+            opt(self.rmse_to_reference),
+            opt(self.max_distance_to_reference),
+            self.diverged_at_step.map_or_else(String::new, |s| s.to_string()),
+        ]
+    }
+}
+
+/// Final positions after some steps, or the step it diverged at (0-based).
+type FinalState = std::result::Result<Vec<DVec3>, u64>;
 
 /// Final positions after `steps`, or the step it diverged at.
 fn final_state(
@@ -67,6 +115,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let total = f3.stiffness.len() as u64 + 1;
     let mut panels_data = Vec::new();
     let mut md_rows = Vec::new();
+    let mut rows = Vec::new();
     for (i, (&k, fit)) in f3.stiffness.iter().zip(&fits).enumerate() {
         let sys = scene_system(scene, k, c)?;
         let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
@@ -83,6 +132,9 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         let (ra, ma) = cmp(&averaged);
         let (rs, ms) = cmp(&superposed);
         md_rows.push(vec![num(k, 4), cell(&reference), cell(&averaged), cell(&superposed), ra, ma, rs, ms]);
+        for (method, run) in [("msm", &reference), ("averaged", &averaged), ("superposed", &superposed)] {
+            rows.push(Row::of(&sys, k, method, run, &reference));
+        }
         panels_data.push((k, sys, reference, averaged, superposed));
         ctx.tick("figure3", i as u64 + 1, total);
     }
@@ -126,6 +178,12 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             rendered.push((*k, stem));
         }
     }
+    write_csv(
+        &ctx.out.join("figure3.csv"),
+        &["k", "method", "sag", "rmse_to_reference", "max_distance_to_reference", "diverged_at_step"],
+        &rows.iter().map(Row::csv).collect::<Vec<_>>(),
+    )?;
+    write_json(&ctx.out.join("figure3.json"), &rows)?;
     let rows_n = panels_data.len() as u32;
     plot::save(&plot::Panels { charts, cols: 3 }, ctx.out, "figure3", (3 * 300, 300 * rows_n))?;
 
@@ -267,6 +325,8 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         blocks,
         files: {
             let mut f: Vec<String> = vec![
+                "figure3.csv".into(),
+                "figure3.json".into(),
                 "figure3.png".into(),
                 "figure3.svg".into(),
                 "figure3_large.png".into(),

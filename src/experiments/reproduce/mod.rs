@@ -11,6 +11,7 @@
 //! | `table3.csv/.json` | `k,k_msm,method,k_learnt,ratio,paper_k_msm,paper_k_learnt` |
 //! | `calibration.csv/.json` | `k_train,k_cloth_averaged` and the verification rows |
 //! | `stability.csv/.json` | `method,k,dt,stable,steps_completed` |
+//! | `figure3.csv/.json` | `k,method,sag,rmse_to_reference,max_distance_to_reference,diverged_at_step` |
 //! | `*.png`, `*.svg` | the figures |
 //!
 //! Every number goes through the real pipeline: training data generated from the 1D reference
