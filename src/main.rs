@@ -7,7 +7,8 @@ use clap::Parser;
 fn main() -> std::process::ExitCode {
     restore_default_sigpipe();
     let args = cli::Cli::parse();
-    match cli::run(args) {
+    // What is still buffered on stdout is flushed here, where a failure is an error, not at exit.
+    match cli::run(args).and_then(|()| std::io::Write::flush(&mut std::io::stdout()).map_err(cli::stdout_error)) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(err) => {
             eprintln!("error: {}", cli::error_message(&err));

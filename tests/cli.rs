@@ -278,3 +278,28 @@ fn threads_flag_gives_the_same_bits_on_any_count() {
     assert_eq!(diverged[0], diverged[1]);
     fails(&["simulate", "cloth-48x40", "--threads", "0"], dir.path(), 2, &["--threads", "'0'"]);
 }
+
+/// A standard output that cannot be written (here `/dev/full`, a full disk) is an error that
+/// names it, exit code 1, not a panic.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_stdout_is_an_error_not_a_panic() {
+    let Ok(full) = std::fs::OpenOptions::new().write(true).open("/dev/full") else { return };
+    for args in [
+        &["scenes"][..],
+        &["scenes", "--dump", "paper-cloth-5"],
+        &["simulate", "spring1d", "--frames", "2"],
+        &["reproduce", "--dump-config"],
+    ] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_regcloth"))
+            .args(args)
+            .env_remove("RUST_BACKTRACE")
+            .stdout(full.try_clone().unwrap())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains("error: writing to standard output"), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}

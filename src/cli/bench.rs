@@ -119,18 +119,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let threads = parse_threads(&args.threads)?;
     let machine = bench::Machine::detect();
     if !args.json {
-        println!("machine: {machine}");
+        out!("machine: {machine}");
     }
     if args.bandwidth {
-        print_bounds(&threads, &machine, args.json);
+        print_bounds(&threads, &machine, args.json)?;
     }
     if !args.json {
         if args.guarded {
-            println!(
-                "guarded: every step's state is checked as `simulate` checks it (non-finite values, speed, stretch)"
-            );
+            out!("guarded: every step's state is checked as `simulate` checks it (non-finite values, speed, stretch)");
         }
-        println!(
+        out!(
             "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11} {:>10} {:>11} {:>13} {:>7} {:>7} {:>7}",
             "scene",
             "method",
@@ -164,16 +162,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let staged = table.staged;
     if !staged.is_empty() {
-        print_stages(&staged);
-        print_block_stages(&staged);
-        print_stage_excess(&staged);
+        print_stages(&staged)?;
+        print_block_stages(&staged)?;
+        print_stage_excess(&staged)?;
     }
     Ok(())
 }
 
 /// Measures and prints what bounds a step ([`bench::Bounds`]): on one thread, and on the
 /// largest thread count of `threads` at once where that is more than one.
-fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) {
+fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) -> anyhow::Result<()> {
     let cache_bytes = CACHE_BUFFERS_KIB.map(|kib| kib << 10);
     let one = bench::Bounds::measure(1, &cache_bytes);
     let most = threads.iter().copied().max().unwrap_or(1);
@@ -202,8 +200,8 @@ fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) {
         let mut bounds = object(&one);
         bounds["at_once"] = many.as_ref().map_or(serde_json::Value::Null, object);
         bounds["machine"] = serde_json::json!(machine);
-        println!("{bounds}");
-        return;
+        out!("{bounds}");
+        return Ok(());
     }
     let cells = |b: &bench::Bounds| -> Vec<String> {
         b.cache
@@ -218,19 +216,19 @@ fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) {
             })
             .collect()
     };
-    println!(
+    out!(
         "memory bandwidth (copy of 256 MiB, read + write, one thread): {:.1} GB/s",
         one.memory_copy_bytes_per_s * 1e-9
     );
-    println!(
+    out!(
         "divider bound (one square root and one division per spring, one thread): {:.2} ns/spring",
         one.sqrt_div_seconds * 1e9
     );
-    println!("cache bandwidth (read / write, GB/s, one thread): {}", cells(&one).join(", "));
+    out!("cache bandwidth (read / write, GB/s, one thread): {}", cells(&one).join(", "));
     if let Some(many) = many {
         let (memory, divider, caches) = many.scaling_over(&one);
         let n = many.threads;
-        println!(
+        out!(
             "on {n} threads at once (each its own buffers; in brackets, the {n} threads' throughput over one thread's): \
              memory {:.1} GB/s in all ({memory:.2}x), divider {:.2} ns/spring a thread ({divider:.2}x), \
              cache read / write GB/s a thread: {}",
@@ -244,6 +242,7 @@ fn print_bounds(threads: &[usize], machine: &bench::Machine, json: bool) {
                 .join(", ")
         );
     }
+    Ok(())
 }
 
 /// The rows printed so far, for the columns that refer to other rows: `speedup` over the
@@ -271,7 +270,7 @@ impl Table {
                 case: &'a bench::CaseResult,
                 machine: &'a bench::Machine,
             }
-            println!("{}", serde_json::to_string(&Line { case: &r, machine: &self.machine })?);
+            out!("{}", serde_json::to_string(&Line { case: &r, machine: &self.machine })?);
             return Ok(());
         }
         if r.threads == 1 {
@@ -289,7 +288,7 @@ impl Table {
         let (vs_reference, min_vs_reference) = reference.map_or(("-".to_owned(), "-".to_owned()), |m| {
             (format!("{:.2}x", bench::paired_ratio(&r, m)), format!("{:.2}x", r.min_ms_per_step / m.min_ms_per_step))
         });
-        println!(
+        out!(
             "{:<17} {:<22} {:<12} {:>3} {:>9} {:>9} {:>11.4} {:>10.4} {:>11.3} {:>13.3e} {:>7} {:>7} {:>7}{}",
             r.scene,
             r.method.name(),
@@ -334,39 +333,41 @@ fn stage_heading(first: &str, last: Option<&str>, width: usize) -> String {
 /// Where each step's time goes: the CPU time per step of each stage, summed over the
 /// threads, and its share; `wait` is the threads' time waiting for each other between steps
 /// (at the barrier, or for a neighbouring block's border rows).
-fn print_stages(results: &[bench::CaseResult]) {
-    println!();
-    println!("stages: CPU ms per step over all threads (share of the stages' sum; wait: for the other threads between steps)");
-    println!("{}", stage_heading("", None, 15));
+fn print_stages(results: &[bench::CaseResult]) -> anyhow::Result<()> {
+    out!();
+    out!("stages: CPU ms per step over all threads (share of the stages' sum; wait: for the other threads between steps)");
+    out!("{}", stage_heading("", None, 15));
     for r in results {
         let Some(st) = r.stage_ms_per_step else { continue };
         let total = st.total().max(f64::MIN_POSITIVE);
         let cells = st.values().map(|ms| format!("{ms:.4} ({:>4.1}%)", 100.0 * ms / total));
-        println!("{}", stage_line(&case_columns(r), cells, 15));
+        out!("{}", stage_line(&case_columns(r), cells, 15));
     }
+    Ok(())
 }
 
 /// The stages of each block, one per thread, where more than one block steps the grid: how
 /// evenly the threads share a step, and what each waits for the others.
-fn print_block_stages(results: &[bench::CaseResult]) {
+fn print_block_stages(results: &[bench::CaseResult]) -> anyhow::Result<()> {
     let split: Vec<_> = results.iter().filter(|r| r.block_stage_ms_per_step.len() > 1).collect();
     if split.is_empty() {
-        return;
+        return Ok(());
     }
-    println!();
-    println!("per block: CPU ms per step of the thread that steps each block");
-    println!("{}", stage_heading(&format!(" {:>5}", "block"), Some("total"), 8));
+    out!();
+    out!("per block: CPU ms per step of the thread that steps each block");
+    out!("{}", stage_heading(&format!(" {:>5}", "block"), Some("total"), 8));
     for r in split {
         for (b, st) in r.block_stage_ms_per_step.iter().enumerate() {
             let cells = st.values().into_iter().chain([st.total()]).map(|ms| format!("{ms:.4}"));
-            println!("{}", stage_line(&format!("{} {b:>5}", case_columns(r)), cells, 8));
+            out!("{}", stage_line(&format!("{} {b:>5}", case_columns(r)), cells, 8));
         }
     }
+    Ok(())
 }
 
 /// Where each learnt step's extra time goes: each stage over the reference's same stage (same
 /// scene and threads), as a fraction of the reference's step.
-fn print_stage_excess(results: &[bench::CaseResult]) {
+fn print_stage_excess(results: &[bench::CaseResult]) -> anyhow::Result<()> {
     let reference = |r: &bench::CaseResult| {
         results
             .iter()
@@ -379,13 +380,14 @@ fn print_stage_excess(results: &[bench::CaseResult]) {
         .filter_map(|r| Some((r, r.stage_ms_per_step?.excess_over(&reference(r)?))))
         .collect();
     if rows.is_empty() {
-        return;
+        return Ok(());
     }
-    println!();
-    println!("over the reference: each stage minus msm-semi-implicit's, as a fraction of its step");
-    println!("{}", stage_heading("", Some("total"), 8));
+    out!();
+    out!("over the reference: each stage minus msm-semi-implicit's, as a fraction of its step");
+    out!("{}", stage_heading("", Some("total"), 8));
     for (r, x) in rows {
         let cells = x.values().into_iter().chain([x.total()]).map(|f| format!("{f:+.3}"));
-        println!("{}", stage_line(&case_columns(r), cells, 8));
+        out!("{}", stage_line(&case_columns(r), cells, 8));
     }
+    Ok(())
 }

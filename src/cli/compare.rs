@@ -49,28 +49,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )?;
     progress.finish();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&cmp)?);
+        out!("{}", serde_json::to_string_pretty(&cmp)?);
     } else {
-        print_table(&spec.name, &cmp);
+        print_table(&spec.name, &cmp)?;
     }
     args.export.write(&[(cmp.reference.as_str(), &reference), (cmp.candidate.as_str(), &learnt)])?;
     Ok(())
 }
 
-fn print_table(scene: &str, c: &Comparison) {
-    println!("scene {scene}: {} (reference) vs {}, {} steps", c.reference, c.candidate, c.steps);
-    println!("{:<28} {:>14}", "metric", "value");
+fn print_table(scene: &str, c: &Comparison) -> anyhow::Result<()> {
+    out!("scene {scene}: {} (reference) vs {}, {} steps", c.reference, c.candidate, c.steps);
+    out!("{:<28} {:>14}", "metric", "value");
     for step in RMSE_STEPS {
         match c.rollout_rmse.iter().find(|(s, _)| *s == step) {
-            Some((_, r)) => println!("{:<28} {:>14.6e}", format!("rollout RMSE @ step {step}"), r),
-            None => println!("{:<28} {:>14}", format!("rollout RMSE @ step {step}"), "-"),
+            Some((_, r)) => out!("{:<28} {:>14.6e}", format!("rollout RMSE @ step {step}"), r),
+            None => out!("{:<28} {:>14}", format!("rollout RMSE @ step {step}"), "-"),
         }
     }
-    println!("{:<28} {:>14.6e}  (step {})", "max deviation", c.max_deviation, c.max_deviation_step);
-    println!("{:<28} {:>14.6e}", "final-frame RMSE", c.final_rmse);
-    println!("{:<28} {:>14.6e}", "final-frame max distance", c.final_max_distance);
+    out!("{:<28} {:>14.6e}  (step {})", "max deviation", c.max_deviation, c.max_deviation_step);
+    out!("{:<28} {:>14.6e}", "final-frame RMSE", c.final_rmse);
+    out!("{:<28} {:>14.6e}", "final-frame max distance", c.final_max_distance);
     for (name, e) in [("reference", &c.reference_energy), ("learnt", &c.candidate_energy)] {
-        println!(
+        out!(
             "{:<28} {:>14.6e}  (kinetic {:.6e}, potential {:.6e})",
             format!("{name} total energy"),
             e.total(),
@@ -78,4 +78,5 @@ fn print_table(scene: &str, c: &Comparison) {
             e.potential()
         );
     }
+    Ok(())
 }

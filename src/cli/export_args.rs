@@ -164,7 +164,7 @@ impl ExportArgs {
                 .collect();
             let img = render_panels(&render, &panels)?;
             save_png(path, &img).with_context(|| format!("writing --png {}", path.display()))?;
-            println!("png              {}", path.display());
+            out!("png              {}", path.display());
         }
         if let Some(path) = &self.gif {
             let mut progress: Option<Progress> = None;
@@ -177,7 +177,7 @@ impl ExportArgs {
             regcloth::io::write_bytes_atomic(path, &bytes)
                 .with_context(|| format!("writing --gif {}", path.display()))?;
             let shown = gif::frame_interval(&frames, dt, self.fps);
-            println!("gif              {} ({} frames, {:.3} s each)", path.display(), frames.len(), shown);
+            out!("gif              {} ({} frames, {:.3} s each)", path.display(), frames.len(), shown);
         }
         if let Some(dir) = &self.obj {
             let mut written = 0;
@@ -190,18 +190,18 @@ impl ExportArgs {
                 let own: Vec<usize> = frames.iter().map(|&f| f.min(t.frames() - 1)).collect();
                 written += obj::write_obj_sequence(&sub, t, label, &own)?.len();
             }
-            println!("obj              {} ({written} files)", dir.display());
+            out!("obj              {} ({written} files)", dir.display());
         }
         if let Some(path) = &self.glb {
             glb::write_glb(path, runs, &frames, self.fps)
                 .with_context(|| format!("writing --glb {}", path.display()))?;
-            println!("glb              {} ({} frames as morph targets)", path.display(), frames.len());
+            out!("glb              {} ({} frames as morph targets)", path.display(), frames.len());
         }
         if let Some(path) = &self.html {
             let title = runs.iter().map(|(l, _)| *l).collect::<Vec<_>>().join(" | ");
             let settings = ViewerSettings { title, fps: self.fps, max_frames: self.max_frames };
             viewer::write_html(path, &settings, runs).with_context(|| format!("writing --html {}", path.display()))?;
-            println!("html             {}", path.display());
+            out!("html             {}", path.display());
         }
         Ok(())
     }

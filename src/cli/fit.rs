@@ -33,51 +33,56 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     settings.check()?;
     let data = Dataset::load(&args.data)?;
     let fit = settings.fit(&data)?;
-    print_report(&args.data.display().to_string(), &fit);
+    print_report(&args.data.display().to_string(), &fit)?;
     if let Some(out) = &args.out {
         fit.save(out)?;
-        println!("model            {}", out.display());
+        out!("model            {}", out.display());
     }
     Ok(())
 }
 
-fn print_report(source: &str, fit: &LinearFit) {
+fn print_report(source: &str, fit: &LinearFit) -> anyhow::Result<()> {
     let t = &fit.training;
     let m = &fit.metrics;
     let analytic = fit.analytic();
-    println!("data             {source} ({} samples)", m.samples);
-    println!(
+    out!("data             {source} ({} samples)", m.samples);
+    out!(
         "training         k = {} N/m, c = {} N·s/m, dt = {} s, m = {} kg, noise = {}",
-        t.stiffness, t.damping, t.dt, t.mass, t.noise
+        t.stiffness,
+        t.damping,
+        t.dt,
+        t.mass,
+        t.noise
     );
-    println!(
+    out!(
         "solver           {} (condition number {:.4e}; {:.4e} after column scaling)",
         m.solver.name(),
         m.condition_number,
         m.scaled_condition_number
     );
     for (row, (name, unit, om)) in [("de", "m", &m.de), ("dv", "m/s", &m.dv)].into_iter().enumerate() {
-        println!();
-        println!("output {name:<4}      {:>24} {:>24} {:>12}", "fitted", "analytic", "difference");
+        out!();
+        out!("output {name:<4}      {:>24} {:>24} {:>12}", "fitted", "analytic", "difference");
         for (col, term) in ["intercept", "e", "v"].into_iter().enumerate() {
             let (f, a) = (fit.spring.coefficients[row][col], analytic.coefficients[row][col]);
-            println!("  {term:<14} {f:>24.16e} {a:>24.16e} {:>12.3e}", f - a);
+            out!("  {term:<14} {f:>24.16e} {a:>24.16e} {:>12.3e}", f - a);
         }
-        println!("  R² = {:.12}   RMS = {:.4e} {unit}   max |residual| = {:.4e} {unit}", om.r2, om.rms, om.max_abs);
+        out!("  R² = {:.12}   RMS = {:.4e} {unit}   max |residual| = {:.4e} {unit}", om.r2, om.rms, om.max_abs);
     }
-    println!();
+    out!();
     let rel =
         |x: f64, r: f64| if r != 0.0 { format!("{:+.3e} %", (x - r) / r * 100.0) } else { format!("{:+.3e}", x - r) };
-    println!(
+    out!(
         "learnt k         {:.9} N/m    (reference {}, {})",
         m.learnt_stiffness,
         t.stiffness,
         rel(m.learnt_stiffness, t.stiffness)
     );
-    println!(
+    out!(
         "learnt c         {:.9} N·s/m  (reference {}, {})",
         m.learnt_damping,
         t.damping,
         rel(m.learnt_damping, t.damping)
     );
+    Ok(())
 }

@@ -76,7 +76,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for ds in &datasets {
         let path = if several { per_stiffness_path(&args.out, ds.info.stiffness) } else { args.out.clone() };
         ds.save(&path)?;
-        println!(
+        out!(
             "k = {:<8} {} samples ({} trajectories x {} steps) -> {} (settings {})",
             ds.info.stiffness,
             ds.len(),

@@ -64,15 +64,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "mean": stats.mean,
             "std": stats.std,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        out!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("scene {} with {}, dt = {} s", spec.name, stepper.name(), spec.dt);
-    println!("{:>10} {:>16}", "force (N)", "k (N/m)");
+    out!("scene {} with {}, dt = {} s", spec.name, stepper.name(), spec.dt);
+    out!("{:>10} {:>16}", "force (N)", "k (N/m)");
     for (f, k) in stats.forces.iter().zip(&stats.stiffness) {
-        println!("{f:>10} {k:>16.6}");
+        out!("{f:>10} {k:>16.6}");
     }
-    println!("{:>10} {:>16.6}", "mean", stats.mean);
-    println!("{:>10} {:>16.3e}", "std", stats.std);
+    out!("{:>10} {:>16.6}", "mean", stats.mean);
+    out!("{:>10} {:>16.3e}", "std", stats.std);
     Ok(())
 }

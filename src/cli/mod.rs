@@ -2,6 +2,16 @@
 //!
 //! Exit codes: 0 success, 1 error, 2 invalid command line (clap), 3 the simulation diverged.
 
+/// `println!` that returns an error instead of panicking when standard output cannot be
+/// written (a full disk, a closed file): `out!("...")` in a function that returns
+/// `anyhow::Result`.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*).map_err($crate::cli::stdout_error)?
+    }};
+}
+
 mod bench;
 mod compare;
 pub mod export_args;
@@ -90,4 +100,16 @@ pub fn exit_code(err: &anyhow::Error) -> u8 {
         Some(regcloth::Error::Diverged(_)) => 3,
         _ => 1,
     }
+}
+
+/// Writes `text` to standard output as it is (no newline added).
+pub fn out_text(text: &str) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(text.as_bytes()).and_then(|()| stdout.flush()).map_err(stdout_error)
+}
+
+/// The error of a failed write to standard output.
+pub fn stdout_error(err: std::io::Error) -> anyhow::Error {
+    anyhow::anyhow!("writing to standard output: {err}")
 }

@@ -27,7 +27,7 @@ pub struct Args {
 /// Runs `regcloth reproduce`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.dump_config {
-        print!("{}", ReproduceConfig::default().to_toml());
+        crate::cli::out_text(&ReproduceConfig::default().to_toml())?;
         return Ok(());
     }
     let cfg = match &args.config {
@@ -59,7 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         eprintln!("{name:>22}: {secs:6.2} s");
     }
     eprintln!("{:>22}: {:6.2} s", "total", summary.seconds);
-    println!("{}", args.out.join("report.md").display());
-    println!("{}", args.out.join("report.html").display());
+    out!("{}", args.out.join("report.md").display());
+    out!("{}", args.out.join("report.html").display());
     Ok(())
 }

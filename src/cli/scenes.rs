@@ -16,21 +16,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let spec = scene::load(&name)?;
         spec.build()?;
         let text = spec.to_toml();
-        print!("{text}");
+        crate::cli::out_text(&text)?;
         if !text.ends_with('\n') {
-            println!();
+            out!();
         }
         return Ok(());
     }
-    println!("{:<16} {:>9} {:>8}  description", "name", "particles", "springs");
+    out!("{:<16} {:>9} {:>8}  description", "name", "particles", "springs");
     for spec in scene::builtin::all() {
         let sys = spec.build()?;
-        println!("{:<16} {:>9} {:>8}  {}", spec.name, sys.len(), sys.springs.len(), spec.description);
+        out!("{:<16} {:>9} {:>8}  {}", spec.name, sys.len(), sys.springs.len(), spec.description);
     }
-    println!(
+    out!(
         "{:<16} {:>9} {:>8}  general cloth, e.g. cloth-256x256 (structural + shear + bend, Warp's parameters)",
-        "cloth-WxH", "W*H", ""
+        "cloth-WxH",
+        "W*H",
+        ""
     );
-    println!("\nAny command that takes a SCENE also accepts a TOML scene file; `regcloth scenes --dump NAME > my.toml` gives a template.");
+    out!("\nAny command that takes a SCENE also accepts a TOML scene file; `regcloth scenes --dump NAME > my.toml` gives a template.");
     Ok(())
 }

@@ -148,32 +148,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     progress.finish();
     let energy = sim.system.energy();
     let (stretch, spring) = sim.system.max_stretch();
-    println!("scene            {}", spec.name);
-    println!("stepper          {}", sim.stepper_name());
-    println!("threads          {}", rayon::current_num_threads());
-    println!("particles        {}", sim.system.len());
-    println!("springs          {}", sim.system.springs.len());
-    println!("steps            {} ({} frames x {} substeps, dt = {} s)", sim.steps(), frames, spec.substeps, spec.dt);
-    println!("simulated time   {:.6} s", sim.time());
-    println!("kinetic energy   {:.6e} J", energy.kinetic);
-    println!(
+    out!("scene            {}", spec.name);
+    out!("stepper          {}", sim.stepper_name());
+    out!("threads          {}", rayon::current_num_threads());
+    out!("particles        {}", sim.system.len());
+    out!("springs          {}", sim.system.springs.len());
+    out!("steps            {} ({} frames x {} substeps, dt = {} s)", sim.steps(), frames, spec.substeps, spec.dt);
+    out!("simulated time   {:.6} s", sim.time());
+    out!("kinetic energy   {:.6e} J", energy.kinetic);
+    out!(
         "potential energy {:.6e} J (elastic {:.6e}, external {:.6e})",
         energy.potential(),
         energy.elastic,
         energy.external
     );
     match spring {
-        Some(s) => println!("max stretch      {:+.4}% (spring {s})", stretch * 100.0),
-        None => println!("max stretch      - (no springs)"),
+        Some(s) => out!("max stretch      {:+.4}% (spring {s})", stretch * 100.0),
+        None => out!("max stretch      - (no springs)"),
     }
-    println!(
+    out!(
         "wall time        {:.3} ms ({:.3} ms stepping, {:.4} ms/step)",
         wall.as_secs_f64() * 1e3,
         stepping.as_secs_f64() * 1e3,
         stepping.as_secs_f64() * 1e3 / sim.steps().max(1) as f64
     );
     if let Some(path) = &args.out {
-        println!("trajectory       {} ({} frames + frame 0)", path.display(), frames);
+        out!("trajectory       {} ({} frames + frame 0)", path.display(), frames);
     }
     if let Some(trajectory) = &recorded {
         args.export.write(&[(spec.name.as_str(), trajectory)])?;

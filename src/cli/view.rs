@@ -42,6 +42,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         anyhow::bail!("invalid --max-frames 0: must be at least 1");
     }
     write_html(&args.out, &settings, &refs)?;
-    println!("html             {}", args.out.display());
+    out!("html             {}", args.out.display());
     Ok(())
 }
