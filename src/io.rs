@@ -9,7 +9,11 @@ use std::path::Path;
 /// If `write` fails, the temporary file is removed and `path` is left untouched. Missing
 /// parent folders are created. The new file gets the permissions of the file it replaces, or
 /// `rw-r--r--` for a new file (not the temporary file's owner-only mode).
+/// A file at a symbolic link is written at the link's target (the link stays); a path that is
+/// a directory, a device or a FIFO is refused ([`output_target`]), before `write` runs.
 pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+    let target = output_target(path)?;
+    let path = target.as_path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -34,6 +38,29 @@ pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::
     }
     tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
     Ok(())
+}
+
+/// The file that writing `path` atomically replaces: `path` itself where it is a regular file
+/// or does not exist yet, the file a symbolic link points to (replacing the link itself would
+/// leave its target stale). Anything else (a directory, a device, a FIFO, a dangling link) is an
+/// error naming the path, so that a command can check its outputs before it runs.
+pub fn output_target(path: &Path) -> Result<std::path::PathBuf> {
+    let not_a_file = |what: &str| {
+        Error::io(path, std::io::Error::other(format!("{what}, not a regular file: choose a file path to write")))
+    };
+    match std::fs::symlink_metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(path.to_path_buf()),
+        Err(e) => Err(Error::io(path, e)),
+        Ok(m) if m.file_type().is_symlink() => match std::fs::canonicalize(path) {
+            Ok(real) if real.is_file() => Ok(real),
+            Ok(real) if !real.exists() => Ok(real),
+            Ok(_) => Err(not_a_file("a link to something")),
+            Err(_) => Err(not_a_file("a dangling symbolic link")),
+        },
+        Ok(m) if m.is_file() => Ok(path.to_path_buf()),
+        Ok(m) if m.is_dir() => Err(not_a_file("a directory")),
+        Ok(_) => Err(not_a_file("a device, FIFO or socket")),
+    }
 }
 
 #[cfg(unix)]

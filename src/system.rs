@@ -171,6 +171,17 @@ pub enum Topology {
     Grid { width: usize, height: usize },
 }
 
+impl std::fmt::Display for Topology {
+    /// The `--topology` syntax: `points`, `line` or `grid:WxH`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Topology::Points => f.write_str("points"),
+            Topology::Line { .. } => f.write_str("line"),
+            Topology::Grid { width, height } => write!(f, "grid:{width}x{height}"),
+        }
+    }
+}
+
 /// Connected particles closer than this fraction of their spring's rest length count as
 /// coincident, and [`System::new`] rejects the system.
 pub const COINCIDENT: f64 = 1e-9;

@@ -303,3 +303,33 @@ fn a_full_stdout_is_an_error_not_a_panic() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
     }
 }
+
+/// A bad export flag or output path fails before the run: nothing is written, not even the
+/// outputs that were fine.
+#[test]
+fn bad_outputs_fail_before_the_run_and_write_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("a-dir")).unwrap();
+    let cases: [(&[&str], &str); 5] = [
+        (&["--out", "o.csv", "--gif", "g.gif", "--fps", "0"], "invalid fps = 0"),
+        (&["--out", "o.csv", "--png", "p.png", "--png-frame", "500"], "invalid --png-frame 500: the run has 11 frames"),
+        (&["--out", "a-dir"], "--out: a-dir: a directory, not a regular file"),
+        (&["--out", "o.csv", "--glb", "a-dir"], "--glb: a-dir: a directory"),
+        (&["--out", "o.csv", "--gif", "g.gif", "--color-by", "distance"], "--color-by distance: needs two runs"),
+    ];
+    for (flags, expected) in cases {
+        let mut args = vec!["simulate", "paper-cloth-5", "--frames", "10"];
+        args.extend_from_slice(flags);
+        let out = regcloth(&args, dir.path());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {err}");
+        assert!(err.contains(expected), "{flags:?}: {err}");
+        assert!(!err.contains("simulate: "), "{flags:?}: the run started: {err}");
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["a-dir"], "{flags:?}");
+    }
+}

@@ -36,6 +36,36 @@ fn failed_write_leaves_no_file_and_keeps_the_old_one() {
 
 #[cfg(unix)]
 #[test]
+fn atomic_writes_go_through_links_and_refuse_what_is_not_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let (target, link) = (dir.path().join("target.csv"), dir.path().join("link.csv"));
+    std::fs::write(&target, "old").unwrap();
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    write_atomic(&link, |w| w.write_all(b"new")).unwrap();
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link stays a link");
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "new", "its target gets the new contents");
+
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let fifo = dir.path().join("fifo");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().is_ok_and(|s| s.success()));
+    for (path, what) in [(&sub, "a directory"), (&fifo, "FIFO")] {
+        let mut ran = false;
+        let msg = write_atomic(path, |_| {
+            ran = true;
+            Ok(())
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(msg.contains(what) && msg.contains("not a regular file"), "{msg}");
+        assert!(!ran, "refused before writing");
+    }
+    assert!(sub.is_dir());
+    assert!(!std::fs::symlink_metadata(&fifo).unwrap().is_file(), "the FIFO stays a FIFO");
+}
+
+#[cfg(unix)]
+#[test]
 fn atomic_files_get_ordinary_permissions() {
     use std::os::unix::fs::PermissionsExt;
     let dir = tempfile::tempdir().unwrap();

@@ -37,6 +37,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
     let model = load_model(&args.model, &system, spec.dt)?;
     let frames = args.frames.unwrap_or_else(|| spec.frames.max(1000usize.div_ceil(spec.substeps)));
+    // Frame 0, the initial state, and one per frame run.
+    args.export.check(Some(frames + 1), 2)?;
     let mut progress = Progress::new("compare", frames as u64);
     let (cmp, reference, learnt) = compare(
         &system,

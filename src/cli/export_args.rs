@@ -105,6 +105,36 @@ impl ExportArgs {
         }
     }
 
+    /// Checks the settings and every output path for `runs` runs of `frames` frames each at
+    /// most (`None`: not known yet), so that a bad flag fails before a run, not after it and
+    /// after some of the outputs were written.
+    pub fn check(&self, frames: Option<usize>, runs: usize) -> anyhow::Result<()> {
+        if !self.any() {
+            return Ok(());
+        }
+        AnimationSettings { fps: self.fps, max_frames: self.max_frames }.validate()?;
+        self.render_settings().validate()?;
+        if let (Some(f), Some(n)) = (self.png_frame, frames) {
+            if f >= n {
+                anyhow::bail!("invalid --png-frame {f}: the run has {n} frames (0..={})", n.saturating_sub(1));
+            }
+        }
+        if matches!(self.color_by, Some(ColorBy::Distance)) && runs != 2 {
+            anyhow::bail!("invalid --color-by distance: needs two runs with the same particle count");
+        }
+        for (flag, path) in [("--png", &self.png), ("--gif", &self.gif), ("--glb", &self.glb), ("--html", &self.html)] {
+            if let Some(path) = path {
+                regcloth::io::output_target(path).with_context(|| flag.to_string())?;
+            }
+        }
+        if let Some(dir) = &self.obj {
+            if dir.exists() && !dir.is_dir() {
+                anyhow::bail!("invalid --obj {}: not a directory", dir.display());
+            }
+        }
+        Ok(())
+    }
+
     /// Writes every output asked for, of one run or two side by side (`(label, run)`), and prints
     /// one line per output.
     pub fn write(&self, runs: &[(&str, &Trajectory)]) -> anyhow::Result<()> {

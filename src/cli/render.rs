@@ -67,7 +67,7 @@ impl SourceArgs {
                 (None, Some((_, first))) if first.particles == t.particles => first.topology,
                 (None, _) => {
                     let topo = infer_topology(t.frame(0));
-                    eprintln!("{}: topology {topo:?} (inferred; set --topology to override)", path.display());
+                    eprintln!("{}: topology {topo} (inferred; set --topology to override)", path.display());
                     topo
                 }
             };
@@ -88,6 +88,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         paths.push(c);
     }
     let runs = args.source.load(&paths)?;
+    let longest = runs.iter().map(|(_, t)| t.frames()).max();
+    args.export.check(longest, runs.len())?;
     let refs: Vec<(&str, &Trajectory)> = runs.iter().map(|(l, t)| (l.as_str(), t)).collect();
     args.export.write(&refs)
 }

@@ -81,6 +81,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         (None, None) => spec.frames,
     };
+    // Every output is checked before the run, not after it.
+    args.export.check(Some(frames + 1), 1)?;
+    if let Some(path) = &args.out {
+        anyhow::Context::context(regcloth::io::output_target(path), "--out")?;
+    }
     let stepper = args.stepper.stepper(&system, spec.dt)?;
     let mut sim = Simulation::new(system, stepper, spec.dt)?;
     sim.guard = guard;
