@@ -170,7 +170,7 @@ fn guard_flags_change_the_verdict() {
         &["total energy rose", "particle 1"],
     );
     fails(&["simulate", "spring1d", "--max-speed", "0.1"], dir.path(), 3, &["particle 1 moves at"]);
-    fails(&["simulate", "spring1d", "--max-stretch", "-2"], dir.path(), 1, &["guard.max_stretch_ratio = -2"]);
+    fails(&["simulate", "spring1d", "--max-stretch", "-2"], dir.path(), 1, &["invalid --max-stretch = -2"]);
     let o = regcloth(
         &[
             "simulate",

@@ -112,6 +112,25 @@ fn warp_cloth_matches_benchmark_cloth_py() {
     assert_eq!(s.topology, Topology::Grid { width: 32, height: 32 });
 }
 
+/// `regcloth simulate NAME` with no flags runs every built-in scene's default frames within the
+/// divergence guard (the Warp cloths, hung from two corners, stretch past it after 1 s).
+#[test]
+fn every_built_in_scene_runs_its_default_frames_within_the_guard() {
+    for name in scene::builtin::NAMES {
+        let spec = scene::load(name).unwrap();
+        let mut sim = regcloth::Simulation::new(
+            spec.build().unwrap(),
+            regcloth::stepper::Integrator::SemiImplicitEuler.stepper(),
+            spec.dt,
+        )
+        .unwrap();
+        let steps = (spec.frames * spec.substeps) as u64;
+        if let Err(e) = sim.run(steps) {
+            panic!("{name}, {} frames: {e}", spec.frames);
+        }
+    }
+}
+
 #[test]
 fn generated_springs_start_at_rest_and_join_the_right_neighbours() {
     for name in scene::builtin::NAMES {

@@ -58,7 +58,18 @@ impl Args {
         if self.max_energy_gain.is_some() {
             g.max_energy_gain = self.max_energy_gain;
         }
-        g.validate()?;
+        // The library names the guard's fields; the flags are what a user typed.
+        g.validate().map_err(|e| match e {
+            regcloth::Error::InvalidParameter { field, value, reason } => regcloth::Error::InvalidParameter {
+                field: field
+                    .replace("guard.max_stretch_ratio", "--max-stretch")
+                    .replace("guard.", "--")
+                    .replace('_', "-"),
+                value,
+                reason,
+            },
+            e => e,
+        })?;
         Ok(g)
     }
 }

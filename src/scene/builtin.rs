@@ -102,10 +102,12 @@ pub fn paper_cloth(dim: usize) -> SceneSpec {
 
 /// A general cloth with Warp's benchmark parameters: `width × height` in the x–z plane,
 /// spacing 0.1 m, mass 0.1 kg, k = 1000, c = 10, structural + shear + bend springs, the two
-/// corners of the first row pinned, 60 frames/s of 16 substeps.
+/// corners of the first row pinned, 60 frames/s of 16 substeps, and 60 frames by default (1 s,
+/// the length of Warp's benchmark run): hung from two corners, so soft a cloth goes on
+/// stretching, and `warp-cloth-128` passes the guard's 10 rest lengths after some 68 frames.
 #[must_use]
 pub fn warp_style_cloth(name: &str, description: &str, width: usize, height: usize) -> SceneSpec {
-    let mut s = base(name, description, 1.0 / 60.0 / 16.0, 16, 300, [0.0, -9.8, 0.0]);
+    let mut s = base(name, description, 1.0 / 60.0 / 16.0, 16, 60, [0.0, -9.8, 0.0]);
     s.cloth = Some(ClothSpec {
         width,
         height,

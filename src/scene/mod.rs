@@ -263,8 +263,10 @@ pub struct PinSpec {
     pub position: Option<[f64; 3]>,
 }
 
-/// Largest particle count a generator accepts: spring endpoints are stored as `u32`.
-pub const MAX_PARTICLES: usize = u32::MAX as usize;
+/// Largest particle count a generator accepts: 2²⁴, a 4096 × 4096 cloth, which takes about
+/// 10 GB with a fast stepper (a 1024 × 1024 cloth takes 0.6 GB). A larger scene is refused
+/// before anything is allocated, rather than aborting when memory runs out.
+pub const MAX_PARTICLES: usize = 1 << 24;
 
 impl SceneSpec {
     /// Parses a TOML scene. `origin` names the source in error messages.
@@ -420,7 +422,7 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
         return Err(Error::invalid(
             "cloth.width x cloth.height",
             format!("{} x {}", c.width, c.height),
-            format!("at most {MAX_PARTICLES} particles"),
+            format!("at most {MAX_PARTICLES} particles (4096 x 4096)"),
         ));
     }
     check_positive("cloth.spacing", c.spacing)?;
