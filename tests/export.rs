@@ -155,6 +155,35 @@ fn obj_sequence_counts() {
     assert!(e.to_string().contains("frames"));
 }
 
+#[test]
+fn obj_sequences_replace_older_ones_and_fail_before_writing() {
+    let run = cloth_run(Integrator::SemiImplicitEuler, 6);
+    let dir = tempfile::tempdir().unwrap();
+    let names = || {
+        let mut v: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let all: Vec<usize> = (0..run.frames()).collect();
+    write_obj_sequence(dir.path(), &run, "cloth", &all).unwrap();
+    std::fs::write(dir.path().join("notes.txt"), "mine").unwrap();
+    // A shorter sequence into the same folder: the older frames 3..=6 go, other files stay.
+    write_obj_sequence(dir.path(), &run, "cloth", &[0, 2, 4]).unwrap();
+    assert_eq!(names(), ["frame_0000.obj", "frame_0001.obj", "frame_0002.obj", "notes.txt"]);
+    // A directory in the way of frame 3: an error naming it, and nothing written.
+    std::fs::create_dir(dir.path().join("frame_0003.obj")).unwrap();
+    let before: Vec<String> =
+        names().iter().map(|n| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default()).collect();
+    let e = write_obj_sequence(dir.path(), &run, "cloth", &all).unwrap_err().to_string();
+    assert!(e.contains("frame_0003.obj") && e.contains("a directory"), "{e}");
+    let after: Vec<String> =
+        names().iter().map(|n| std::fs::read_to_string(dir.path().join(n)).unwrap_or_default()).collect();
+    assert_eq!(before, after, "nothing written");
+}
+
 fn u32_at(b: &[u8], at: usize) -> usize {
     u32::from_le_bytes(b[at..at + 4].try_into().unwrap()) as usize
 }

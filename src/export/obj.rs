@@ -78,6 +78,11 @@ pub fn sanitize(name: &str) -> String {
 
 /// Writes `frames` (recorded frame indices) of `run` into `dir` as `frame_NNNN.obj` (at least 4
 /// digits, numbered from 0), each atomically; creates `dir`. Returns the paths written.
+///
+/// Every path is checked before the first is written (a directory in the way fails the call
+/// with nothing written), and the `frame_N.obj` files of an older sequence in `dir` that this
+/// one does not overwrite are removed afterwards: a mesh-sequence importer reads every
+/// `frame_*.obj` of a folder, and stale frames would play after the new ones.
 pub fn write_obj_sequence(dir: &Path, run: &Trajectory, name: &str, frames: &[usize]) -> Result<Vec<PathBuf>> {
     if run.frames() == 0 {
         return Err(Error::invalid("run", name, "has no frames"));
@@ -88,15 +93,36 @@ pub fn write_obj_sequence(dir: &Path, run: &Trajectory, name: &str, frames: &[us
     }
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let digits = frames.len().saturating_sub(1).to_string().len().max(4);
+    let paths: Vec<PathBuf> = (0..frames.len()).map(|k| dir.join(format!("frame_{k:0digits$}.obj"))).collect();
+    for path in &paths {
+        crate::io::output_target(path)?;
+    }
     let mut out = Vec::with_capacity(frames.len());
-    for (k, &f) in frames.iter().enumerate() {
-        let path = dir.join(format!("frame_{k:0digits$}.obj"));
+    for (path, &f) in paths.into_iter().zip(frames) {
         let time = if run.frame_dt > 0.0 { format!(", t = {} s", f as f64 * run.frame_dt) } else { String::new() };
         let comment = format!("{name}: recorded frame {f} of {}{time}", run.frames());
         crate::io::write_atomic(&path, |w| write_obj(w, run.frame(f), &run.topology, name, &comment))?;
         out.push(path);
     }
+    remove_stale_frames(dir, &out)?;
     Ok(out)
+}
+
+/// Removes the files `frame_N.obj` (N all digits) of `dir` that are not in `kept`.
+fn remove_stale_frames(dir: &Path, kept: &[PathBuf]) -> Result<()> {
+    let is_frame = |name: &str| {
+        name.strip_prefix("frame_")
+            .and_then(|n| n.strip_suffix(".obj"))
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))? {
+        let path = entry.map_err(|e| Error::io(dir, e))?.path();
+        let stale = path.file_name().and_then(|n| n.to_str()).is_some_and(is_frame) && !kept.contains(&path);
+        if stale && path.is_file() {
+            std::fs::remove_file(&path).map_err(|e| Error::io(&path, e))?;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
