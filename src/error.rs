@@ -104,7 +104,11 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// An [`Error::InvalidParameter`] built from displayable parts.
     pub fn invalid(field: impl Into<String>, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
-        Error::InvalidParameter { field: field.into(), value: value.to_string(), reason: reason.into() }
+        Error::InvalidParameter {
+            field: field.into(),
+            value: readable_number(value.to_string()),
+            reason: reason.into(),
+        }
     }
 
     /// An [`Error::Io`] for `path`.
@@ -112,6 +116,18 @@ impl Error {
         Error::Io { path: path.into(), error: source }
     }
 }
+
+/// `value` as it is, but a long decimal number (an `f64` such as 1e300 or 1e-300, which
+/// `Display` writes digit by digit) in its shortest exponent form.
+fn readable_number(value: String) -> String {
+    let digits = value.trim_start_matches('-').bytes().filter(u8::is_ascii_digit).count();
+    let decimal = value.bytes().all(|b| b.is_ascii_digit() || b == b'.' || b == b'-');
+    match value.parse::<f64>() {
+        Ok(x) if decimal && digits > 24 => format!("{x:e}"),
+        _ => value,
+    }
+}
+
 
 /// Checks that `value` is a positive finite number; the error names `field` and the value.
 pub fn check_positive(field: &str, value: f64) -> Result<()> {
@@ -128,5 +144,19 @@ pub fn check_non_negative(field: &str, value: f64) -> Result<()> {
         Ok(())
     } else {
         Err(Error::invalid(field, value, "must be a non-negative finite number"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn long_numbers_are_shown_in_exponent_form() {
+        let shown = |v: f64| super::Error::invalid("dt", v, "why").to_string();
+        assert_eq!(shown(1e300), "invalid dt = 1e300: why");
+        assert_eq!(shown(-1e-300), "invalid dt = -1e-300: why");
+        assert_eq!(shown(0.001), "invalid dt = 0.001: why");
+        assert_eq!(shown(-2.5), "invalid dt = -2.5: why");
+        assert_eq!(super::Error::invalid("n", u64::MAX, "why").to_string(), "invalid n = 18446744073709551615: why");
+        assert_eq!(super::Error::invalid("s", "'1x2'", "why").to_string(), "invalid s = '1x2': why");
     }
 }
