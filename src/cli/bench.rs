@@ -113,7 +113,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     for s in &scenes {
         // Fail on a bad name or field before the table starts.
-        regcloth::scene::load(s)?.build()?;
+        regcloth::scene::load(s)
+            .and_then(|spec| spec.build())
+            .map_err(|e| anyhow::Error::from(e).context(format!("--scenes {s}")))?;
     }
     let methods = if args.methods.is_empty() { Method::DEFAULT.to_vec() } else { args.methods.clone() };
     let threads = parse_threads(&args.threads)?;

@@ -32,8 +32,13 @@ impl SceneArgs {
         if let Some(n) = self.substeps {
             spec.substeps = n;
         }
-        spec.check_time()?;
-        let mut system = spec.build()?;
+        // A scene file's error is named with the file (a built-in's name is in its fields).
+        let named = |e: regcloth::Error| match std::path::Path::new(&self.scene).exists() {
+            true => anyhow::Error::from(e).context(format!("scene {}", self.scene)),
+            false => anyhow::Error::from(e),
+        };
+        spec.check_time().map_err(named)?;
+        let mut system = spec.build().map_err(named)?;
         system.set_spring_parameters(self.stiffness, self.damping)?;
         Ok((spec, system))
     }
