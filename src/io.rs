@@ -1,5 +1,7 @@
 //! Atomic file output: a file is either complete or absent, never half-written.
 
+pub(crate) mod staging;
+
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::Path;
@@ -64,13 +66,13 @@ pub fn output_target(path: &Path) -> Result<std::path::PathBuf> {
 }
 
 #[cfg(unix)]
-fn default_permissions() -> Option<std::fs::Permissions> {
+pub(crate) fn default_permissions() -> Option<std::fs::Permissions> {
     use std::os::unix::fs::PermissionsExt;
     Some(std::fs::Permissions::from_mode(0o644))
 }
 
 #[cfg(not(unix))]
-fn default_permissions() -> Option<std::fs::Permissions> {
+pub(crate) fn default_permissions() -> Option<std::fs::Permissions> {
     None
 }
 

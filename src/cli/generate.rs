@@ -4,8 +4,13 @@
 //! to one file per stiffness named `STEM_k{K}.EXT` beside it (e.g. `--out data.csv` with the
 //! default stiffnesses writes `data_k100.csv`, `data_k250.csv`, ..., `data_k1000.csv`). Each
 //! data file gets its settings sidecar `FILE.json` (e.g. `data_k100.csv.json`).
+//!
+//! All or nothing: the output paths are checked before the data are generated, and the files
+//! are written by [`save_all`], which stages every data file and sidecar in a temporary file
+//! and renames them into place only once all are written. When `generate` fails it leaves none
+//! of the files it would have written (and existing files keep their contents).
 
-use regcloth::learning::dataset::{sidecar_path, DataFormat};
+use regcloth::learning::dataset::{check_targets, save_all, sidecar_path, DataFormat};
 use regcloth::learning::{generate, GenerateSettings};
 use std::path::{Path, PathBuf};
 
@@ -32,7 +37,8 @@ pub struct Args {
     /// one trajectory each [default: -0.5,-0.3,-0.1,0.1,0.3,0.5].
     #[arg(long, value_delimiter = ',', num_args = 1, allow_hyphen_values = true)]
     stretch: Vec<f64>,
-    /// Steps (samples) per trajectory [default: 500].
+    /// Steps (samples) per trajectory [default: 500]. At most 10^8 samples in all
+    /// (steps x stretches x stiffnesses).
     #[arg(long)]
     steps: Option<usize>,
     /// Standard deviation of Gaussian noise added to both targets Δe, Δv [default: 0].
@@ -71,11 +77,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     DataFormat::from_path(&args.out)?;
     settings.check()?;
+    let several = settings.stiffness.len() > 1;
+    let paths: Vec<PathBuf> = settings
+        .stiffness
+        .iter()
+        .map(|&k| if several { per_stiffness_path(&args.out, k) } else { args.out.clone() })
+        .collect();
+    // Refuse unwritable outputs (a folder in the way) before the computation.
+    check_targets(&paths.iter().map(PathBuf::as_path).collect::<Vec<_>>())?;
     let datasets = generate(&settings)?;
-    let several = datasets.len() > 1;
-    for ds in &datasets {
-        let path = if several { per_stiffness_path(&args.out, ds.info.stiffness) } else { args.out.clone() };
-        ds.save(&path)?;
+    save_all(&datasets.iter().zip(&paths).map(|(d, p)| (d, p.as_path())).collect::<Vec<_>>())?;
+    for (ds, path) in datasets.iter().zip(&paths) {
         out!(
             "k = {:<8} {} samples ({} trajectories x {} steps) -> {} (settings {})",
             ds.info.stiffness,
@@ -83,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ds.info.stretches.len(),
             ds.info.steps,
             path.display(),
-            sidecar_path(&path).display()
+            sidecar_path(path).display()
         );
     }
     Ok(())

@@ -21,9 +21,20 @@
 //! * A JSON sidecar `FILE.json` beside the data file (e.g. `data.csv.json`), holding the
 //!   [`TrainingInfo`] that produced it. [`Dataset::load`] needs it: the fit reads Δt and m
 //!   from it.
+//!
+//! A data file and its sidecar are written together or not at all ([`Dataset::save`],
+//! [`save_all`] for several data sets); the files are staged, then renamed into place.
+//!
+//! # Limits
+//!
+//! A campaign holds at most [`MAX_SAMPLES`] samples in all (steps × stretches ×
+//! stiffnesses), and the sum of squares of each column of a data set must stay at most
+//! [`MAX_COLUMN_SUM_SQUARES`] so that the least-squares fit cannot overflow
+//! ([`check_samples`]).
 
 use super::npy;
 use crate::error::{check_non_negative, check_positive, Error, Result};
+use crate::io::staging::Staging;
 use crate::scene::builtin;
 use crate::stepper::{SemiImplicitEuler, Stepper};
 use crate::System;
@@ -50,7 +61,7 @@ pub struct TrainingInfo {
     pub rest_length: f64,
     /// Initial stretches d of the trajectories, m.
     pub stretches: Vec<f64>,
-    /// Steps (samples) per trajectory.
+    /// Steps (samples) per trajectory. `steps × stretches` is at most [`MAX_SAMPLES`].
     pub steps: usize,
     /// Standard deviation of the Gaussian noise on the targets (m for Δe, m/s for Δv).
     pub noise: f64,
@@ -74,7 +85,9 @@ pub struct GenerateSettings {
     /// Initial stretches d, m: one trajectory each, compression (< 0) and extension (> 0).
     /// Default `[-0.5, -0.3, -0.1, 0.1, 0.3, 0.5]`.
     pub stretches: Vec<f64>,
-    /// Steps (samples) per trajectory. Default 500 (5 s at the default Δt).
+    /// Steps (samples) per trajectory. Default 500 (5 s at the default Δt). The campaign
+    /// holds at most [`MAX_SAMPLES`] (10⁸) samples in all: `steps × stretches × stiffness`
+    /// (the samples of all data sets are held in memory, 32 bytes each).
     pub steps: usize,
     /// Standard deviation of the Gaussian noise added to both targets. Default 0.
     pub noise: f64,
@@ -105,7 +118,9 @@ impl GenerateSettings {
         GenerateSettings { stiffness: vec![k], ..Default::default() }
     }
 
-    /// Checks every field; names the first bad one.
+    /// Checks every field; names the first bad one. Among others, the campaign must hold at
+    /// most [`MAX_SAMPLES`] samples in all (`steps × stretches × stiffness`, computed without
+    /// overflow).
     pub fn check(&self) -> Result<()> {
         if self.stiffness.is_empty() {
             return Err(Error::invalid("stiffness", "[]", "list at least one stiffness"));
@@ -116,6 +131,7 @@ impl GenerateSettings {
                 return Err(Error::invalid(format!("stiffness[{n}]"), k, "is listed twice"));
             }
         }
+        check_sample_count(self.steps, self.stretches.len(), self.stiffness.len())?;
         self.info(self.stiffness[0]).check()
     }
 
@@ -136,8 +152,61 @@ impl GenerateSettings {
     }
 }
 
+/// Most samples one campaign ([`generate`]) may hold in all: steps × stretches × stiffnesses.
+///
+/// 10⁸ samples are 3.2 GB in memory (and about 7 GB of CSV): far more than a linear fit of
+/// six coefficients needs (the paper's campaign is 15 000), small enough that a mistyped
+/// `--steps` is refused up front instead of exhausting the memory.
+pub const MAX_SAMPLES: usize = 100_000_000;
+
+/// Largest sum of squares of one column (`e`, `v`, `de` or `dv`) that a data set may have.
+///
+/// The least-squares fit forms column norms (Householder QR squares the entries and sums
+/// them, and a reflection multiplies that by up to 4): with every column's sum of squares at
+/// most 10³⁰⁰ these stay well inside `f64` (at most 1.8·10³⁰⁸), so the factorisation cannot
+/// overflow. In one sample this allows values up to 10¹⁵⁰.
+pub const MAX_COLUMN_SUM_SQUARES: f64 = 1e300;
+
+/// A number for a message: Rust's shortest form, in exponent form where that form is long
+/// (`1e308`, not 309 digits).
+pub(crate) fn num(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-5..1e16).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
+/// Checks that `steps × stretches × stiffnesses` is at most [`MAX_SAMPLES`] (without
+/// overflow); the error names `steps` and its value.
+fn check_sample_count(steps: usize, stretches: usize, stiffnesses: usize) -> Result<()> {
+    let total = steps.checked_mul(stretches).and_then(|n| n.checked_mul(stiffnesses));
+    if total.is_some_and(|n| n <= MAX_SAMPLES) {
+        return Ok(());
+    }
+    let plural = |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
+    let mut count = format!("{} x {}", plural(steps, "step", "steps"), plural(stretches, "stretch", "stretches"));
+    if stiffnesses != 1 {
+        count = format!("{count} x {stiffnesses} stiffnesses");
+    }
+    let count = match total {
+        Some(n) => format!("{count} = {n} samples"),
+        None => format!("{count} is more than {} samples", usize::MAX),
+    };
+    Err(Error::invalid(
+        "steps",
+        steps,
+        format!(
+            "{count}; the limit is {MAX_SAMPLES} (10^8) samples in all: lower steps, or list fewer stretches or \
+             stiffnesses"
+        ),
+    ))
+}
+
 impl TrainingInfo {
-    /// Checks every field; names the first bad one.
+    /// Checks every field; names the first bad one. `steps × stretches` must be at most
+    /// [`MAX_SAMPLES`].
     pub fn check(&self) -> Result<()> {
         check_positive("stiffness", self.stiffness)?;
         check_non_negative("damping", self.damping)?;
@@ -151,7 +220,7 @@ impl TrainingInfo {
             if !(d.is_finite() && d > -self.rest_length) {
                 return Err(Error::invalid(
                     format!("stretches[{n}]"),
-                    d,
+                    num(d),
                     format!("must be finite and greater than -rest_length = {}", -self.rest_length),
                 ));
             }
@@ -159,6 +228,7 @@ impl TrainingInfo {
         if self.steps == 0 {
             return Err(Error::invalid("steps", 0, "must be at least 1"));
         }
+        check_sample_count(self.steps, self.stretches.len(), 1)?;
         check_non_negative("noise", self.noise)?;
         Ok(())
     }
@@ -194,12 +264,28 @@ pub fn generate(settings: &GenerateSettings) -> Result<Vec<Dataset>> {
 /// Generates the data set described by `info` (after checking it).
 ///
 /// Fails if a trajectory leaves the domain where the 1D spring is linear (the particle reaches
-/// the anchor, e ≤ −L) or becomes non-finite: both mean the semi-implicit Euler step is
-/// unstable for this `k Δt² / m`.
+/// the anchor, e ≤ −L), becomes non-finite, or gives samples too large for the fit (see
+/// [`check_samples`]). The error blames the stiffness (`stiffness`) where the semi-implicit
+/// Euler step is unstable for this `k Δt² / m` (its step map grows), and the initial stretch
+/// (`stretches[i]`, with its value) otherwise: a stretch so large that the arithmetic
+/// overflows, or one whose oscillation swings the particle past the anchor.
 pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
     info.check()?;
     let dt = info.dt;
-    let mut samples = Vec::with_capacity(info.stretches.len() * info.steps);
+    // at most MAX_SAMPLES (checked above), so the product does not overflow
+    let count = info.stretches.len() * info.steps;
+    let mut samples = Vec::new();
+    samples.try_reserve_exact(count).map_err(|_| {
+        Error::invalid(
+            "steps",
+            info.steps,
+            format!(
+                "cannot allocate memory for {count} samples ({} bytes); lower steps or list fewer stretches",
+                count * std::mem::size_of::<[f64; 4]>()
+            ),
+        )
+    })?;
+    let unstable = step_map_grows(info);
     let mut stepper = SemiImplicitEuler::default();
     for (n, &d) in info.stretches.iter().enumerate() {
         let mut spec = builtin::spring1d();
@@ -216,18 +302,44 @@ pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
         for step in 0..info.steps {
             stepper.step(&mut system, dt);
             let (e1, v1, on_side) = spring_state(&system);
-            if !(e1.is_finite() && v1.is_finite() && on_side) {
-                return Err(Error::invalid(
-                    "stiffness",
-                    info.stiffness,
-                    format!(
-                        "the trajectory of stretches[{n}] = {d} passed the anchor (left the linear domain) at step {} \
-                         (e = {e1:e}, v = {v1:e}): semi-implicit Euler is unstable or too coarse for \
-                         k dt²/m = {:e}; lower dt or k",
-                        step + 1,
-                        info.stiffness * dt * dt / info.mass
-                    ),
-                ));
+            let finite = e1.is_finite() && v1.is_finite();
+            if !(finite && on_side) {
+                let step = step + 1;
+                let k_dt2_m = info.stiffness * dt * dt / info.mass;
+                return Err(if unstable {
+                    Error::invalid(
+                        "stiffness",
+                        num(info.stiffness),
+                        format!(
+                            "the trajectory of stretches[{n}] = {} passed the anchor (left the linear domain) at \
+                             step {step} (e = {e1:e}, v = {v1:e}): semi-implicit Euler is unstable for \
+                             k dt²/m = {k_dt2_m:e}; lower dt or k",
+                            num(d)
+                        ),
+                    )
+                } else if !finite {
+                    Error::invalid(
+                        format!("stretches[{n}]"),
+                        num(d),
+                        format!(
+                            "the trajectory became non-finite at step {step} (e = {e1:e}, v = {v1:e}): the stretch \
+                             is too large for floating-point arithmetic with k = {} N/m; use a smaller stretch",
+                            num(info.stiffness)
+                        ),
+                    )
+                } else {
+                    Error::invalid(
+                        format!("stretches[{n}]"),
+                        num(d),
+                        format!(
+                            "the trajectory passed the anchor (left the linear domain) at step {step} \
+                             (e = {e1:e}, v = {v1:e}): the oscillation from this stretch swings the particle past \
+                             the anchor (without damping, a stretch d swings to about -d, and e must stay above \
+                             -rest_length = {}); use a smaller stretch or more damping",
+                            -info.rest_length
+                        ),
+                    )
+                });
             }
             samples.push([e, v, e1 - e, v1 - v]);
             (e, v) = (e1, v1);
@@ -241,7 +353,29 @@ pub fn generate_one(info: &TrainingInfo) -> Result<Dataset> {
             s[3] += normal.sample(&mut rng);
         }
     }
+    if let Err(bad) = column_sums(&samples) {
+        let n = bad.row / info.steps;
+        return Err(Error::invalid(
+            format!("stretches[{n}]"),
+            num(info.stretches[n]),
+            format!("its trajectory gives samples too large to fit: {}", bad.describe(samples.len())),
+        ));
+    }
     Ok(Dataset { info: info.clone(), samples })
+}
+
+/// Whether the semi-implicit Euler step map of `info`'s spring grows (spectral radius above
+/// 1): the unstable case, where no stretch is small enough.
+///
+/// On `(e, v)` one step is `M = [[1 − a, Δt(1 − b)], [−a/Δt, 1 − b]]` with `a = kΔt²/m` and
+/// `b = cΔt/m`: trace `2 − a − b`, determinant `1 − b`.
+fn step_map_grows(info: &TrainingInfo) -> bool {
+    let a = info.stiffness * info.dt * info.dt / info.mass;
+    let b = info.damping * info.dt / info.mass;
+    let (half_trace, det) = ((2.0 - a - b) / 2.0, 1.0 - b);
+    let disc = half_trace * half_trace - det;
+    let radius = if disc < 0.0 { det.abs().sqrt() } else { half_trace.abs() + disc.sqrt() };
+    radius.is_nan() || radius > 1.0 + 1e-12
 }
 
 /// Elongation `|x₁ − x₀| − L` and elongation rate `(v₁ − v₀)·u` of the system's spring 0,
@@ -301,20 +435,132 @@ struct Sidecar {
 
 const SIDECAR_FORMAT: &str = "regcloth-dataset";
 
-impl Dataset {
-    /// Checks the samples: at least one, all finite.
-    pub fn check(&self) -> Result<()> {
-        if self.samples.is_empty() {
-            return Err(Error::Dataset("no samples".into()));
+/// A column whose sum of squares is above [`MAX_COLUMN_SUM_SQUARES`], and its largest value.
+struct OutOfRange {
+    /// Row of the column's largest absolute value.
+    row: usize,
+    /// Column index into [`COLUMNS`].
+    column: usize,
+    value: f64,
+    sum_squares: f64,
+}
+
+impl OutOfRange {
+    /// `"sample 3 (counting from 0), column v: v = 1e308 is out of range: ..."`.
+    fn describe(&self, samples: usize) -> String {
+        let (r, name) = (self.row, COLUMNS[self.column]);
+        format!(
+            "sample {r} (counting from 0), column {name}: {name} = {} is out of range: the sum of squares of column \
+             {name} over the {samples} samples is {}, above the limit {MAX_COLUMN_SUM_SQUARES:e}, and would overflow \
+             the least-squares fit; rescale the data (other units)",
+            num(self.value),
+            num(self.sum_squares)
+        )
+    }
+}
+
+/// Checks that every column's sum of squares is at most [`MAX_COLUMN_SUM_SQUARES`] (the
+/// samples being finite).
+fn column_sums(samples: &[[f64; 4]]) -> std::result::Result<(), OutOfRange> {
+    let mut sums = [0.0_f64; 4];
+    for s in samples {
+        for (sum, x) in sums.iter_mut().zip(s) {
+            *sum += x * x;
         }
-        for (r, s) in self.samples.iter().enumerate() {
-            for (c, x) in s.iter().enumerate() {
-                if !x.is_finite() {
-                    return Err(Error::Dataset(format!("sample {r}, column {}: {x} is not finite", COLUMNS[c])));
-                }
+    }
+    for (column, &sum_squares) in sums.iter().enumerate() {
+        if sum_squares.is_nan() || sum_squares > MAX_COLUMN_SUM_SQUARES {
+            let (row, value) = samples
+                .iter()
+                .map(|s| s[column])
+                .enumerate()
+                .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                .expect("a sum above the limit has samples");
+            return Err(OutOfRange { row, column, value, sum_squares });
+        }
+    }
+    Ok(())
+}
+
+/// Checks samples for the fit: at least one, all finite, and every column's sum of squares at
+/// most [`MAX_COLUMN_SUM_SQUARES`] (so that neither the design `[1, e, v]` nor the targets
+/// can overflow the factorisation). The message names the sample (counting from 0), the
+/// column and the value.
+pub fn check_samples(samples: &[[f64; 4]]) -> std::result::Result<(), String> {
+    if samples.is_empty() {
+        return Err("no samples".into());
+    }
+    for (r, s) in samples.iter().enumerate() {
+        for (c, x) in s.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(format!("sample {r} (counting from 0), column {}: {x} is not finite", COLUMNS[c]));
             }
         }
-        Ok(())
+    }
+    column_sums(samples).map_err(|bad| bad.describe(samples.len()))
+}
+
+/// `err` in the context of the file `origin`, once: `origin: message` (e.g.
+/// `data.csv.json: invalid training.dt = -1: ...`, not `...: invalid dataset: ...`).
+fn in_file(origin: &Path, err: Error) -> Error {
+    let origin = origin.display();
+    match err {
+        Error::InvalidParameter { field, value, reason } => {
+            Error::Dataset(format!("{origin}: invalid {field} = {value}: {reason}"))
+        }
+        Error::Dataset(m) => Error::Dataset(format!("{origin}: {m}")),
+        e => e,
+    }
+}
+
+/// Renames the field of an [`Error::InvalidParameter`] from a [`TrainingInfo`] check to
+/// `training.FIELD`, its path in a sidecar or model file.
+pub(crate) fn training_field(err: Error) -> Error {
+    match err {
+        Error::InvalidParameter { field, value, reason } => {
+            Error::InvalidParameter { field: format!("training.{field}"), value, reason }
+        }
+        e => e,
+    }
+}
+
+/// Writes several data sets, each with its sidecar, all or nothing: `path` of each data file
+/// (CSV or NPY by extension). Every target is checked before anything is written, every file
+/// is staged in a temporary file beside its target, and only then are they all renamed into
+/// place; if any step fails, no target is created or changed (see the private `io::staging` module
+/// for why this order is the robust one).
+pub fn save_all(sets: &[(&Dataset, &Path)]) -> Result<()> {
+    let mut targets = Vec::with_capacity(2 * sets.len());
+    for (_, path) in sets {
+        DataFormat::from_path(path)?;
+        targets.push(path.to_path_buf());
+        targets.push(sidecar_path(path));
+    }
+    let mut staging = Staging::new(targets)?;
+    for (ds, path) in sets {
+        ds.stage(path, &mut staging)?;
+    }
+    staging.commit()
+}
+
+/// Checks, without writing anything, that `save_all` could create or replace the files of
+/// data sets at `paths` (each a regular file or absent, none twice, a `.csv` or `.npy`
+/// extension): a command checks its outputs this way before a long computation.
+pub fn check_targets(paths: &[&Path]) -> Result<()> {
+    let mut targets = Vec::with_capacity(2 * paths.len());
+    for path in paths {
+        DataFormat::from_path(path)?;
+        targets.push(path.to_path_buf());
+        targets.push(sidecar_path(path));
+    }
+    Staging::new(targets).map(drop)
+}
+
+impl Dataset {
+    /// Checks the samples: at least one, all finite, none too large for the fit
+    /// ([`check_samples`]).
+    pub fn check(&self) -> Result<()> {
+        check_samples(&self.samples).map_err(Error::Dataset)
     }
 
     /// Number of samples.
@@ -330,11 +576,16 @@ impl Dataset {
     }
 
     /// Writes the samples to `path` (CSV or NPY by extension) and the settings to its sidecar,
-    /// both atomically.
+    /// both or neither ([`save_all`] of one data set).
     pub fn save(&self, path: &Path) -> Result<()> {
+        save_all(&[(self, path)])
+    }
+
+    /// Stages the data file `path` and then its sidecar, the next two targets of `staging`.
+    fn stage(&self, path: &Path, staging: &mut Staging) -> Result<()> {
         match DataFormat::from_path(path)? {
-            DataFormat::Csv => write_csv(path, &self.samples)?,
-            DataFormat::Npy => npy::write(path, &self.samples)?,
+            DataFormat::Csv => staging.stage(|w| write_csv_to(w, &self.samples))?,
+            DataFormat::Npy => staging.stage(|w| npy::write_to(w, &self.samples))?,
         }
         let sidecar = Sidecar {
             format: SIDECAR_FORMAT.into(),
@@ -344,7 +595,7 @@ impl Dataset {
             training: self.info.clone(),
         };
         let json = serde_json::to_string_pretty(&sidecar).expect("a sidecar always serialises");
-        crate::io::write_bytes_atomic(&sidecar_path(path), format!("{json}\n").as_bytes())
+        staging.stage(|w| w.write_all(format!("{json}\n").as_bytes()))
     }
 
     /// Reads a data file (CSV or NPY by extension) and its JSON sidecar, and checks them.
@@ -382,9 +633,9 @@ impl Dataset {
                 sc.samples
             )));
         }
-        sc.training.check().map_err(|e| Error::Dataset(format!("{}: training.{e}", side.display())))?;
+        sc.training.check().map_err(|e| in_file(&side, training_field(e)))?;
         let ds = Dataset { info: sc.training, samples };
-        ds.check().map_err(|e| Error::Dataset(format!("{}: {e}", path.display())))?;
+        ds.check().map_err(|e| in_file(path, e))?;
         Ok(ds)
     }
 }
@@ -404,13 +655,16 @@ pub fn read_samples(path: &Path) -> Result<Vec<[f64; 4]>> {
 
 /// Writes samples as CSV (header `e,v,de,dv`), atomically.
 pub fn write_csv(path: &Path, samples: &[[f64; 4]]) -> Result<()> {
-    crate::io::write_atomic(path, |w| {
-        writeln!(w, "{CSV_HEADER}")?;
-        for [e, v, de, dv] in samples {
-            writeln!(w, "{e:?},{v:?},{de:?},{dv:?}")?;
-        }
-        Ok(())
-    })
+    crate::io::write_atomic(path, |w| write_csv_to(w, samples))
+}
+
+/// Writes samples as CSV text to `w`.
+fn write_csv_to(w: &mut dyn std::io::Write, samples: &[[f64; 4]]) -> std::io::Result<()> {
+    writeln!(w, "{CSV_HEADER}")?;
+    for [e, v, de, dv] in samples {
+        writeln!(w, "{e:?},{v:?},{de:?},{dv:?}")?;
+    }
+    Ok(())
 }
 
 /// Parses CSV text with the header `e,v,de,dv`. Errors name the line and column.

@@ -18,7 +18,7 @@
 //! values of the training settings. Floats are written with the shortest representation that
 //! reads back to the same bits, so a save/load round trip is exact.
 
-use super::dataset::TrainingInfo;
+use super::dataset::{training_field, TrainingInfo};
 use super::ols::{FitMetrics, LinearFit};
 use super::LinearSpring;
 use crate::error::{Error, Result};
@@ -58,10 +58,19 @@ fn fail(origin: &str, msg: impl std::fmt::Display) -> Error {
 }
 
 fn check_finite(origin: &str, fit: &LinearFit) -> Result<()> {
+    match non_finite_field(fit) {
+        Some(msg) => Err(fail(origin, msg)),
+        None => Ok(()),
+    }
+}
+
+/// The first coefficient or metric of `fit` that is not finite, as `field = value: must be a
+/// finite number`; `None` if all are finite.
+pub(super) fn non_finite_field(fit: &LinearFit) -> Option<String> {
     for (r, row) in fit.spring.coefficients.iter().enumerate() {
         for (c, x) in row.iter().enumerate() {
             if !x.is_finite() {
-                return Err(fail(origin, format!("coefficients[{r}][{c}] = {x}: must be a finite number")));
+                return Some(format!("coefficients[{r}][{c}] = {x}: must be a finite number"));
             }
         }
     }
@@ -78,12 +87,7 @@ fn check_finite(origin: &str, fit: &LinearFit) -> Result<()> {
         ("metrics.learnt_stiffness", m.learnt_stiffness),
         ("metrics.learnt_damping", m.learnt_damping),
     ];
-    for (name, x) in named {
-        if !x.is_finite() {
-            return Err(fail(origin, format!("{name} = {x}: must be a finite number")));
-        }
-    }
-    Ok(())
+    named.into_iter().find(|(_, x)| !x.is_finite()).map(|(name, x)| format!("{name} = {x}: must be a finite number"))
 }
 
 impl LinearFit {
@@ -165,7 +169,7 @@ impl LinearFit {
             }
         }
         let file: FileV1 = serde_json::from_value(value).map_err(|e| fail(origin, e))?;
-        file.training.check().map_err(|e| fail(origin, format!("training: {e}")))?;
+        file.training.check().map_err(|e| fail(origin, training_field(e)))?;
         let spring = LinearSpring { coefficients: file.coefficients, frame: file.training.frame() };
         let fit = LinearFit { spring, training: file.training, metrics: file.metrics };
         check_finite(origin, &fit)?;

@@ -46,16 +46,18 @@ pub fn to_bytes(rows: &[[f64; 4]]) -> Vec<u8> {
 
 /// Writes `rows` to `path` as `.npy`, atomically.
 pub fn write(path: &Path, rows: &[[f64; 4]]) -> Result<()> {
-    let head = header(rows.len());
-    crate::io::write_atomic(path, |w| {
-        w.write_all(&head)?;
-        for r in rows {
-            for x in r {
-                w.write_all(&x.to_le_bytes())?;
-            }
+    crate::io::write_atomic(path, |w| write_to(w, rows))
+}
+
+/// Writes the `.npy` bytes of `rows` to `w`.
+pub(crate) fn write_to(w: &mut dyn std::io::Write, rows: &[[f64; 4]]) -> std::io::Result<()> {
+    w.write_all(&header(rows.len()))?;
+    for r in rows {
+        for x in r {
+            w.write_all(&x.to_le_bytes())?;
         }
-        Ok(())
-    })
+    }
+    Ok(())
 }
 
 /// Parses the bytes of an `.npy` file holding an `(N, 4)` `<f8` C-order array.

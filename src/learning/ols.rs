@@ -3,8 +3,10 @@
 //! Both outputs share the design matrix `A = [1, e, v]` (N × 3), so one factorisation serves
 //! both right-hand sides. The steps of [`OlsSettings::fit`](super::Fit::fit):
 //!
-//! 1. checks: at least 3 samples, all finite; a constant column (every sample with the same
-//!    `e` or `v`, e.g. a trajectory that starts at rest and never moves) is rejected;
+//! 1. checks: at least 3 samples, all finite, and no column whose sum of squares exceeds
+//!    [`MAX_COLUMN_SUM_SQUARES`](super::dataset::MAX_COLUMN_SUM_SQUARES) (such data would overflow the factorisation: they are refused
+//!    before it, naming the sample, column and value); a constant column (every sample with
+//!    the same `e` or `v`, e.g. a trajectory that starts at rest and never moves) is rejected;
 //! 2. column scaling (default on): `e` and `v` are centred and divided by their standard
 //!    deviation, so that the scaled design has orthogonal intercept and unit-variance columns
 //!    and its condition number depends only on the correlation of `e` and `v`;
@@ -14,12 +16,15 @@
 //!    never by the normal equations (which square the condition number);
 //! 5. unscale: `β_j = β̃_j / s_j`, `β₀ = β̃₀ − Σ_j β_j x̄_j`.
 //!
+//! A non-finite value out of a factorisation, the solve, the coefficients or the metrics is an
+//! [`Error::Fit`], never a panic and never a model.
+//!
 //! Metrics per output (scikit-learn's definitions): `R² = 1 − SS_res / SS_tot` (1 for a perfect
 //! fit of a constant target, 0 for an imperfect one), the RMS residual `√(SS_res / N)` and the
 //! largest absolute residual. The condition number `σ_max / σ_min` is reported for the raw
 //! design `[1, e, v]` and for the scaled one that is actually factorised.
 
-use super::dataset::{Dataset, TrainingInfo};
+use super::dataset::{check_samples, training_field, Dataset, TrainingInfo};
 use super::{Fit, LinearSpring, SpringModel, TrainingFrame};
 use crate::error::{Error, Result};
 use nalgebra::DMatrix;
@@ -167,7 +172,7 @@ impl Fit for OlsSettings {
 
     fn fit(&self, data: &Dataset) -> Result<LinearFit> {
         self.check()?;
-        data.info.check().map_err(|e| Error::Dataset(format!("training settings: {e}")))?;
+        data.info.check().map_err(training_field)?;
         data.check()?;
         let sol = solve(&data.samples, self)?;
         let frame = data.info.frame();
@@ -183,7 +188,11 @@ impl Fit for OlsSettings {
             learnt_stiffness: spring.stiffness(),
             learnt_damping: spring.damping(),
         };
-        Ok(LinearFit { spring, training: data.info.clone(), metrics })
+        let fit = LinearFit { spring, training: data.info.clone(), metrics };
+        if let Some(msg) = super::model_file::non_finite_field(&fit) {
+            return Err(Error::Fit(format!("{msg} (the data are too large or too small for a fit in f64)")));
+        }
+        Ok(fit)
     }
 }
 
@@ -206,11 +215,36 @@ fn mean_std(x: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// Iteration limit of the SVDs (a 3-column SVD converges in a few dozen).
+const SVD_MAX_ITERATIONS: usize = 10_000;
+
+/// An error unless every entry of `m` (the result of step `what`) is finite.
+fn check_finite_matrix(m: &DMatrix<f64>, what: &str) -> Result<()> {
+    match m.iter().find(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(x) => Err(Error::Fit(format!(
+            "{what} has a non-finite entry ({x}): the data are out of the range a least-squares fit in f64 can take"
+        ))),
+    }
+}
+
+/// The SVD of `m` (finite, checked), or an error: never nalgebra's panic on a NaN.
+fn svd(m: DMatrix<f64>, vectors: bool, what: &str) -> Result<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>> {
+    check_finite_matrix(&m, what)?;
+    let svd = m
+        .try_svd(vectors, vectors, 5.0 * f64::EPSILON, SVD_MAX_ITERATIONS)
+        .ok_or_else(|| Error::Fit(format!("the SVD of {what} did not converge in {SVD_MAX_ITERATIONS} iterations")))?;
+    if let Some(s) = svd.singular_values.iter().find(|s| !s.is_finite()) {
+        return Err(Error::Fit(format!("the SVD of {what} gave a non-finite singular value ({s})")));
+    }
+    Ok(svd)
+}
+
 /// Singular values of the `R` factor of `a`'s QR (= those of `a`), largest first.
-fn singular_values(r: &DMatrix<f64>) -> Vec<f64> {
-    let mut s: Vec<f64> = r.clone().svd(false, false).singular_values.iter().copied().collect();
+fn singular_values(r: &DMatrix<f64>, what: &str) -> Result<Vec<f64>> {
+    let mut s: Vec<f64> = svd(r.clone(), false, what)?.singular_values.iter().copied().collect();
     s.sort_by(|a, b| b.total_cmp(a));
-    s
+    Ok(s)
 }
 
 /// Least squares `[Δe, Δv] ≈ [1, e, v] β` over `samples` (`[e, v, Δe, Δv]` rows).
@@ -220,6 +254,7 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
     if n < 3 {
         return Err(Error::Fit(format!("{n} samples: at least 3 are needed for 3 coefficients per output")));
     }
+    check_samples(samples).map_err(Error::Dataset)?;
     let mut center = [0.0; 2];
     let mut scale = [1.0; 2];
     for (j, name) in [(0, "e"), (1, "v")] {
@@ -235,14 +270,15 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
         }
     }
     let raw = DMatrix::from_fn(n, 3, |i, j| if j == 0 { 1.0 } else { samples[i][j - 1] });
-    let raw_sv = singular_values(&raw.qr().r());
+    let raw_sv = singular_values(&raw.qr().r(), "the R factor of the raw design [1, e, v]")?;
     let condition_number = raw_sv[0] / raw_sv[2];
     let a =
         DMatrix::from_fn(n, 3, |i, j| if j == 0 { 1.0 } else { (samples[i][j - 1] - center[j - 1]) / scale[j - 1] });
+    check_finite_matrix(&a, "the scaled design [1, e, v]")?;
     let b = DMatrix::from_fn(n, 2, |i, j| samples[i][j + 2]);
     let qr = a.clone().qr();
     let r = qr.r();
-    let sv = singular_values(&r);
+    let sv = singular_values(&r, "the R factor of the design [1, e, v]")?;
     let scaled_condition_number = sv[0] / sv[2];
     if sv[2].is_nan() || sv[2] < settings.rcond * sv[0] {
         return Err(Error::Fit(format!(
@@ -253,6 +289,13 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
             settings.rcond
         )));
     }
+    if !condition_number.is_finite() {
+        return Err(Error::Fit(format!(
+            "the raw design [1, e, v] is singular in f64 (σ_max = {:e}, σ_min = {:e}): its columns differ too much \
+             in scale for a fit (rescale the data, other units)",
+            raw_sv[0], raw_sv[2]
+        )));
+    }
     let x = match settings.solver {
         Solver::Qr => {
             let mut qtb = b;
@@ -261,7 +304,7 @@ pub fn solve(samples: &[[f64; 4]], settings: &OlsSettings) -> Result<Solution> {
             r.solve_upper_triangular(&top).ok_or_else(|| Error::Fit("singular R factor".into()))?
         }
         Solver::Svd => {
-            let svd = a.svd(true, true);
+            let svd = svd(a, true, "the design [1, e, v]")?;
             let eps = settings.rcond * svd.singular_values.max();
             svd.solve(&b, eps).map_err(|e| Error::Fit(format!("SVD solve: {e}")))?
         }
