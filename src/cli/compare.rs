@@ -3,7 +3,7 @@
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
 use crate::cli::stepper_args::load_model;
-use regcloth::experiments::compare::{compare, Comparison, RMSE_STEPS};
+use regcloth::experiments::compare::{compare_runs, Comparison, Run, RMSE_STEPS};
 use regcloth::stepper::{Assembly, Integrator};
 
 /// Arguments of `regcloth compare`.
@@ -40,7 +40,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // Frame 0, the initial state, and one per frame run.
     args.export.check(Some(frames + 1), 2)?;
     let mut progress = Progress::new("compare", frames as u64);
-    let (cmp, reference, learnt) = compare(
+    let result = compare_runs(
         &system,
         args.reference.stepper(),
         args.assembly.stepper(model),
@@ -48,8 +48,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         frames,
         spec.substeps,
         |f| progress.set(f as u64),
-    )?;
+    );
     progress.finish();
+    // The error names the run that failed; a divergence stays an `Error::Diverged` (exit 3).
+    let (cmp, reference, learnt) = result.map_err(|e| {
+        let run = match e.run {
+            Run::Reference => "reference",
+            Run::Candidate => "learnt",
+        };
+        anyhow::Error::from(e.error).context(format!("{run} run ({} with {})", spec.name, e.stepper))
+    })?;
     if args.json {
         out!("{}", serde_json::to_string_pretty(&cmp)?);
     } else {

@@ -2,7 +2,7 @@
 
 use crate::cli::scene_args::SceneArgs;
 use crate::cli::stepper_args::StepperArgs;
-use regcloth::experiments::stiffness::{measure, Settle, StiffnessSettings};
+use regcloth::experiments::stiffness::{check_settle, mean_std, measure_at, Settle, StiffnessSettings, StiffnessStats};
 
 /// Arguments of `regcloth measure`.
 #[derive(Debug, clap::Args)]
@@ -39,6 +39,17 @@ fn parse_settle(s: &str) -> Result<Settle, String> {
     }
 }
 
+/// The library's error with its settings named as the command line names them: `settle`
+/// (`settle = "run"` in a settings file) is `--settle` here.
+fn flag_error(err: regcloth::Error) -> anyhow::Error {
+    match err {
+        regcloth::Error::InvalidParameter { field, value, reason } if field == "settle" => {
+            anyhow::anyhow!("--settle {value}: {}", reason.replace("settle = \"run\"", "--settle run"))
+        }
+        other => other.into(),
+    }
+}
+
 /// Runs `regcloth measure`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
@@ -53,7 +64,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     settings.check()?;
     let mut stepper = args.stepper.stepper(&system, spec.dt)?;
-    let stats = measure(&system, stepper.as_mut(), spec.dt, &settings)?;
+    let context = format!("{} with {}", spec.name, stepper.name());
+    check_settle(&system, settings.settle).map_err(|e| flag_error(e).context(context.clone()))?;
+    // One force at a time, so that an error names the force it happened at.
+    let mut stiffness = Vec::with_capacity(settings.forces.len());
+    for &force in &settings.forces {
+        let k = measure_at(&system, stepper.as_mut(), spec.dt, force, &settings)
+            .map_err(|e| flag_error(e).context(format!("{context} at F = {force} N")))?;
+        stiffness.push(k);
+    }
+    let (mean, std) = mean_std(&stiffness);
+    let stats = StiffnessStats { forces: settings.forces.clone(), stiffness, mean, std };
     if args.json {
         let out = serde_json::json!({
             "scene": spec.name,

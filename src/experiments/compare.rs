@@ -3,7 +3,7 @@
 //! The rollout position RMSE at step `n` is `sqrt(mean_p |x_p^a(n) − x_p^b(n)|²)` over all
 //! particles, the metric MeshGraphNets and GNS report for learnt simulators.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::simulation::Simulation;
 use crate::stepper::Stepper;
 use crate::system::{Energy, System};
@@ -51,8 +51,46 @@ pub fn max_distance(a: &[DVec3], b: &[DVec3]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x.distance(*y)).fold(0.0, f64::max)
 }
 
+/// One of the two runs of a comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Run {
+    /// The run of the reference stepper (`a`).
+    Reference,
+    /// The run of the candidate stepper (`b`).
+    Candidate,
+}
+
+/// The error of one run of [`compare_runs`]: which run, its stepper, and the error (an
+/// [`Error::Diverged`] names the step and the particle).
+#[derive(Debug)]
+pub struct RunError {
+    /// The run that failed.
+    pub run: Run,
+    /// Name of that run's stepper.
+    pub stepper: &'static str,
+    /// What failed.
+    pub error: Error,
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let run = match self.run {
+            Run::Reference => "reference",
+            Run::Candidate => "candidate",
+        };
+        write!(f, "{run} run ({}): {}", self.stepper, self.error)
+    }
+}
+
+impl std::error::Error for RunError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.error)
+    }
+}
+
 /// Runs `reference` and `candidate` on copies of `system` for `frames` frames of `substeps`
-/// steps, and returns the comparison with both trajectories.
+/// steps, and returns the comparison with both trajectories. [`compare_runs`] also says which
+/// run failed.
 pub fn compare(
     system: &System,
     reference: Box<dyn Stepper>,
@@ -60,10 +98,28 @@ pub fn compare(
     dt: f64,
     frames: usize,
     substeps: usize,
-    mut on_frame: impl FnMut(usize),
+    on_frame: impl FnMut(usize),
 ) -> Result<(Comparison, Trajectory, Trajectory)> {
-    let mut a = Simulation::new(system.clone(), reference, dt)?;
-    let mut b = Simulation::new(system.clone(), candidate, dt)?;
+    compare_runs(system, reference, candidate, dt, frames, substeps, on_frame).map_err(|e| e.error)
+}
+
+/// [`compare`], with an error that names the run (reference or candidate) it comes from.
+/// Each step runs the reference first: when both would diverge at the same step, the
+/// reference is the one named.
+pub fn compare_runs(
+    system: &System,
+    reference: Box<dyn Stepper>,
+    candidate: Box<dyn Stepper>,
+    dt: f64,
+    frames: usize,
+    substeps: usize,
+    mut on_frame: impl FnMut(usize),
+) -> std::result::Result<(Comparison, Trajectory, Trajectory), RunError> {
+    let (name_a, name_b) = (reference.name(), candidate.name());
+    let fail_a = |error| RunError { run: Run::Reference, stepper: name_a, error };
+    let fail_b = |error| RunError { run: Run::Candidate, stepper: name_b, error };
+    let mut a = Simulation::new(system.clone(), reference, dt).map_err(fail_a)?;
+    let mut b = Simulation::new(system.clone(), candidate, dt).map_err(fail_b)?;
     let frame_dt = dt * substeps as f64;
     let mut ta = Trajectory::new(system.topology, frame_dt);
     let mut tb = Trajectory::new(system.topology, frame_dt);
@@ -73,8 +129,8 @@ pub fn compare(
     let (mut max_deviation, mut max_deviation_step) = (0.0, 0);
     for f in 1..=frames {
         for _ in 0..substeps {
-            a.step()?;
-            b.step()?;
+            a.step().map_err(fail_a)?;
+            b.step().map_err(fail_b)?;
             let (xa, xb) = (&a.system.particles.position, &b.system.particles.position);
             let step = a.steps();
             if RMSE_STEPS.contains(&step) {

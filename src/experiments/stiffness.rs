@@ -21,6 +21,7 @@
 //!   stepper itself keeps still.
 
 use crate::error::{Error, Result};
+use crate::simulation::DivergenceGuard;
 use crate::stepper::Stepper;
 use crate::system::{System, Topology};
 use glam::DVec3;
@@ -215,7 +216,15 @@ pub fn measure_at(
             })?;
         }
     }
-    Ok(probe.stiffness(&sys, force))
+    let k = probe.stiffness(&sys, force);
+    if !k.is_finite() {
+        return Err(Error::invalid(
+            "stiffness",
+            k,
+            format!("at F = {force} N the steady state gives no finite stiffness"),
+        ));
+    }
+    Ok(k)
 }
 
 /// Measures the stiffness at every load of `settings`.
@@ -242,13 +251,16 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
 }
 
 /// Largest per-step change of position and velocity over free particles.
+/// Infinite where the change is NaN: `f64::max` drops a NaN, which would make a state that
+/// went NaN read as settled.
 fn step_change(before_x: &[DVec3], before_v: &[DVec3], sys: &System) -> (f64, f64) {
     let ps = &sys.particles;
     let mut dx = 0.0_f64;
     let mut dv = 0.0_f64;
+    let nan_max = |a: f64, b: f64| if b.is_nan() { f64::INFINITY } else { a.max(b) };
     for p in 0..ps.len() {
-        dx = dx.max(ps.position[p].distance(before_x[p]));
-        dv = dv.max(ps.velocity[p].distance(before_v[p]));
+        dx = nan_max(dx, ps.position[p].distance(before_x[p]));
+        dv = nan_max(dv, ps.velocity[p].distance(before_v[p]));
     }
     (dx, dv)
 }
@@ -282,10 +294,12 @@ fn settle_by_running(
         bx.copy_from_slice(&sys.particles.position);
         bv.copy_from_slice(&sys.particles.velocity);
         stepper.step(sys, dt);
-        let (dx, dv) = step_change(&bx, &bv, sys);
-        if !(dx.is_finite() && dv.is_finite()) {
-            check_finite(sys, step)?;
+        // The checks of `simulate`'s guard (non-finite values, speed, stretch): a stiffness is
+        // never read off a state that diverged.
+        if let Some(d) = DivergenceGuard::default().check(sys, step) {
+            return Err(Error::Diverged(d));
         }
+        let (dx, dv) = step_change(&bx, &bv, sys);
         change = (dx / tol_x).max(dv / tol_v);
         if change <= 1.0 {
             return Ok(());
@@ -315,18 +329,26 @@ fn scatter_state(sys: &mut System, free: &[usize], s: &DVector<f64>) {
 /// Largest system Newton solves (free particles); larger ones must use [`Settle::Run`].
 pub const NEWTON_MAX_PARTICLES: usize = 200;
 
-fn settle_by_newton(sys: &mut System, stepper: &mut dyn Stepper, dt: f64, tol: f64) -> Result<()> {
-    let free: Vec<usize> = (0..sys.len()).filter(|&p| !sys.particles.is_pinned(p)).collect();
-    if free.len() > NEWTON_MAX_PARTICLES {
+/// Checks that `settle` can measure `system`: [`Settle::Newton`] solves at most
+/// [`NEWTON_MAX_PARTICLES`] free particles.
+pub fn check_settle(system: &System, settle: Settle) -> Result<()> {
+    let free = (0..system.len()).filter(|&p| !system.particles.is_pinned(p)).count();
+    if settle == Settle::Newton && free > NEWTON_MAX_PARTICLES {
         return Err(Error::invalid(
             "settle",
             "newton",
             format!(
-                "{} free particles; Newton settles at most {NEWTON_MAX_PARTICLES}, use settle = \"run\"",
-                free.len()
+                "the structure has {free} free particles and Newton's method settles at most \
+                 {NEWTON_MAX_PARTICLES}; use settle = \"run\""
             ),
         ));
     }
+    Ok(())
+}
+
+fn settle_by_newton(sys: &mut System, stepper: &mut dyn Stepper, dt: f64, tol: f64) -> Result<()> {
+    check_settle(sys, Settle::Newton)?;
+    let free: Vec<usize> = (0..sys.len()).filter(|&p| !sys.particles.is_pinned(p)).collect();
     let n = 6 * free.len();
     let mut s = DVector::zeros(n);
     let mut phi = DVector::zeros(n);
@@ -362,9 +384,23 @@ fn settle_by_newton(sys: &mut System, stepper: &mut dyn Stepper, dt: f64, tol: f
             }
         }
         let Some(delta) = jac.clone().lu().solve(&(-r)) else {
-            break;
+            return Err(Error::invalid(
+                "settle",
+                "newton",
+                format!(
+                    "Newton's method found no steady state: the Jacobian of the step map is singular (residual \
+                     {residual:.3e}, tolerance {tol:.1e}), so the load has no unique steady state; use settle = \"run\""
+                ),
+            ));
         };
         s += delta;
     }
-    Err(Error::NotSettled { steps: 0, change: residual, tolerance: tol })
+    Err(Error::invalid(
+        "settle",
+        "newton",
+        format!(
+            "Newton's method found no steady state in 30 iterations (residual {residual:.3e}, tolerance {tol:.1e}); \
+             use settle = \"run\""
+        ),
+    ))
 }
