@@ -128,7 +128,6 @@ fn readable_number(value: String) -> String {
     }
 }
 
-
 /// Checks that `value` is a positive finite number; the error names `field` and the value.
 pub fn check_positive(field: &str, value: f64) -> Result<()> {
     if value.is_finite() && value > 0.0 {
