@@ -182,6 +182,15 @@ fn only_and_config_errors_name_the_field() {
     assert!(e.contains("search.grid"), "{e}");
     let e = ReproduceConfig::from_toml("[cloth]\nscene = \"spring1d\"", Path::new("c.toml")).unwrap_err().to_string();
     assert!(e.contains("cloth.scene"), "{e}");
+    // Sizes that would not fit in memory are refused by the check, before any part runs.
+    for (toml, field) in [
+        ("rope_nodes = [100000000]", "rope_nodes[0] = 100000000"),
+        ("[figure3]\nlarge_scene = \"cloth-20000x20000\"", "figure3.large_scene = cloth-20000x20000"),
+        ("train_steps = 1000000000000", "train_steps = 1000000000000"),
+    ] {
+        let e = ReproduceConfig::from_toml(toml, Path::new("c.toml")).and_then(|c| c.check()).unwrap_err().to_string();
+        assert!(e.contains(field), "{toml}: {e}");
+    }
 }
 
 #[test]

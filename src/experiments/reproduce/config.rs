@@ -245,6 +245,14 @@ impl ReproduceConfig {
                 return Err(Error::invalid(format!("train_stretches[{n}]"), d, "must be finite, non-zero and > -1"));
             }
         }
+        let max = crate::learning::dataset::MAX_SAMPLES;
+        if self.train_steps.checked_mul(self.train_stretches.len().max(1)).is_none_or(|n| n > max) {
+            return Err(Error::invalid(
+                "train_steps",
+                self.train_steps,
+                format!("with {} train_stretches, above {max} samples a data set", self.train_stretches.len()),
+            ));
+        }
         if self.train_steps < 2 {
             return Err(Error::invalid("train_steps", self.train_steps, "must be at least 2"));
         }
@@ -263,6 +271,13 @@ impl ReproduceConfig {
             return Err(Error::invalid("search.grid", s.grid, "must be at least 2"));
         }
         positive_list("search.forces", &s.forces)?;
+        if let Some((i, &n)) = self.rope_nodes.iter().enumerate().find(|(_, &n)| n > crate::scene::MAX_PARTICLES) {
+            return Err(Error::invalid(
+                format!("rope_nodes[{i}]"),
+                n,
+                format!("at most {} nodes", crate::scene::MAX_PARTICLES),
+            ));
+        }
         if self.rope_nodes.is_empty() {
             return Err(Error::invalid("rope_nodes", "[]", "list at least one rope length"));
         }
@@ -311,8 +326,13 @@ impl ReproduceConfig {
         ] {
             let spec = crate::scene::load(name)
                 .map_err(|e| Error::invalid(field, name, format!("not a usable scene: {e}")))?;
-            if spec.cloth.is_none() {
+            let Some(cloth) = &spec.cloth else {
                 return Err(Error::invalid(field, name, "must be a cloth scene"));
+            };
+            // Checked here, before any part writes its files, not when the part builds it.
+            let max = crate::scene::MAX_PARTICLES;
+            if cloth.width.checked_mul(cloth.height).is_none_or(|n| n > max) {
+                return Err(Error::invalid(field, name, format!("at most {max} particles (4096 x 4096)")));
             }
         }
         Ok(())
