@@ -333,3 +333,33 @@ fn bad_outputs_fail_before_the_run_and_write_nothing() {
         assert_eq!(left, ["a-dir"], "{flags:?}");
     }
 }
+
+/// SIGTERM (what `timeout` and `kill` send) during `simulate --out` stops between frames:
+/// exit code 143, and neither the output nor its temporary file is left.
+#[cfg(unix)]
+#[test]
+fn a_terminated_simulate_leaves_no_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let child = Command::new(env!("CARGO_BIN_EXE_regcloth"))
+        .args(["simulate", "paper-cloth-5", "--frames", "100000000", "--out", "run.csv"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is writing its temporary file.
+    let writing = || files_in(dir.path()).iter().any(|f| f.ends_with(".tmp"));
+    let start = std::time::Instant::now();
+    while !writing() && start.elapsed() < std::time::Duration::from_secs(20) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(writing(), "the run never started writing");
+    std::thread::sleep(std::time::Duration::from_millis(200));
+    // SAFETY: sends a signal to our own child process.
+    assert_eq!(unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(143), "{err}");
+    assert!(err.contains("interrupted by signal 15"), "{err}");
+    assert!(files_in(dir.path()).is_empty(), "left {:?}", files_in(dir.path()));
+}

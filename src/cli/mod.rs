@@ -1,6 +1,7 @@
 //! Command-line interface. Each subcommand lives in its own file with its `Args` and `run`.
 //!
-//! Exit codes: 0 success, 1 error, 2 invalid command line (clap), 3 the simulation diverged.
+//! Exit codes: 0 success, 1 error, 2 invalid command line (clap), 3 the simulation diverged,
+//! 128 + the signal for a `simulate --out` stopped by SIGINT or SIGTERM.
 
 /// `println!` that returns an error instead of panicking when standard output cannot be
 /// written (a full disk, a closed file): `out!("...")` in a function that returns
@@ -17,6 +18,7 @@ mod compare;
 pub mod export_args;
 mod fit;
 mod generate;
+mod interrupt;
 mod measure;
 mod progress;
 mod render;
@@ -96,6 +98,9 @@ pub fn error_message(err: &anyhow::Error) -> String {
 
 /// Maps an error to the process exit code.
 pub fn exit_code(err: &anyhow::Error) -> u8 {
+    if let Some(i) = err.downcast_ref::<interrupt::Interrupted>() {
+        return i.exit_code();
+    }
     match err.downcast_ref::<regcloth::Error>() {
         Some(regcloth::Error::Diverged(_)) => 3,
         _ => 1,

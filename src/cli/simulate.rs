@@ -137,6 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             // The run happens inside the atomic writer: on divergence the writer is aborted
             // and the temporary file removed.
             let mut failure: Option<regcloth::Error> = None;
+            let watch = crate::cli::interrupt::InterruptWatch::install();
             let written = regcloth::io::write_atomic(path, |w| {
                 write_csv_header(w)?;
                 write_csv_frame(w, 0, &sim.system.particles.position)?;
@@ -150,9 +151,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     }
                     write_csv_frame(w, f, &sim.system.particles.position)?;
                     progress.set(f as u64);
+                    if watch.received().is_some() {
+                        return Err(std::io::Error::other("interrupted"));
+                    }
                 }
                 Ok(())
             });
+            if let Some(interrupted) = watch.received() {
+                progress.finish();
+                return Err(interrupted.into());
+            }
+            drop(watch);
             if let Some(e) = failure {
                 progress.finish();
                 return Err(anyhow::Error::from(e).context(context()));
