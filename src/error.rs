@@ -117,13 +117,24 @@ impl Error {
     }
 }
 
+/// A number for a message: Rust's shortest form, in exponent form where that form is long
+/// (`1e308`, not 309 digits).
+pub(crate) fn readable_f64(x: f64) -> String {
+    let a = x.abs();
+    if x.is_finite() && a != 0.0 && !(1e-5..1e16).contains(&a) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
+}
+
 /// `value` as it is, but a long decimal number (an `f64` such as 1e300 or 1e-300, which
-/// `Display` writes digit by digit) in its shortest exponent form.
+/// `Display` writes digit by digit) as [`readable_f64`] writes it.
 fn readable_number(value: String) -> String {
     let digits = value.trim_start_matches('-').bytes().filter(u8::is_ascii_digit).count();
     let decimal = value.bytes().all(|b| b.is_ascii_digit() || b == b'.' || b == b'-');
     match value.parse::<f64>() {
-        Ok(x) if decimal && digits > 24 => format!("{x:e}"),
+        Ok(x) if decimal && digits > 24 => readable_f64(x),
         _ => value,
     }
 }

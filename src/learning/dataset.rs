@@ -33,6 +33,7 @@
 //! ([`check_samples`]).
 
 use super::npy;
+use crate::error::readable_f64 as num;
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::io::staging::Staging;
 use crate::scene::builtin;
@@ -166,17 +167,6 @@ pub const MAX_SAMPLES: usize = 100_000_000;
 /// most 10³⁰⁰ these stay well inside `f64` (at most 1.8·10³⁰⁸), so the factorisation cannot
 /// overflow. In one sample this allows values up to 10¹⁵⁰.
 pub const MAX_COLUMN_SUM_SQUARES: f64 = 1e300;
-
-/// A number for a message: Rust's shortest form, in exponent form where that form is long
-/// (`1e308`, not 309 digits).
-pub(crate) fn num(x: f64) -> String {
-    let a = x.abs();
-    if x.is_finite() && a != 0.0 && !(1e-5..1e16).contains(&a) {
-        format!("{x:e}")
-    } else {
-        format!("{x}")
-    }
-}
 
 /// Checks that `steps × stretches × stiffnesses` is at most [`MAX_SAMPLES`] (without
 /// overflow); the error names `steps` and its value.
