@@ -163,27 +163,8 @@ fn spring_force_of(xi: DVec3, xj: DVec3, vi: DVec3, vj: DVec3, c: SpringClass) -
     forces::spring_force(xi, xj, vi, vj, c.rest_length, c.stiffness, c.damping)
 }
 
-/// Which form of the kernels runs: all give the same bits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Isa {
-    /// Plain scalar Rust, one [`forces::spring_force`] per spring end.
-    #[default]
-    Plain,
-    /// AVX2, four springs per instruction ([`LANES`]).
-    Avx2,
-}
-
-impl Isa {
-    /// The fastest form this CPU runs.
-    #[must_use]
-    pub fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            return Isa::Avx2;
-        }
-        Isa::Plain
-    }
-}
+/// Which form of the kernels runs (see [`super::isa`]): all give the same bits.
+pub use super::isa::Isa;
 
 /// Lanes of the vector kernels: four f64 fill one AVX2 register. A spring costs one square
 /// root and one division, and this machine's divider takes the same time per element for
@@ -266,8 +247,8 @@ pub fn gather_twice(
 ) -> DVec3 {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        Isa::Avx2 => unsafe { avx2::gather_twice(xp, vp, neighbours, x, v, classes) },
+        // SAFETY: a set with AVX2 is only chosen when the CPU has it (`Isa::detect`, `Isa::widest`).
+        Isa::Avx2 | Isa::Avx512 => unsafe { avx2::gather_twice(xp, vp, neighbours, x, v, classes) },
         _ => gather_twice_plain(xp, vp, neighbours, x, v, classes),
     }
 }
@@ -326,8 +307,8 @@ pub fn spring_pass(
 ) {
     match isa {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        Isa::Avx2 => unsafe { avx2::spring_pass(first, fx, fy, fz, springs, classes, x, v) },
+        // SAFETY: a set with AVX2 is only chosen when the CPU has it (`Isa::detect`, `Isa::widest`).
+        Isa::Avx2 | Isa::Avx512 => unsafe { avx2::spring_pass(first, fx, fy, fz, springs, classes, x, v) },
         _ => spring_pass_plain(first, fx, fy, fz, springs, classes, x, v),
     }
 }

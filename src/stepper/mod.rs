@@ -18,22 +18,21 @@
 
 mod explicit_euler;
 pub mod grid_stencil;
+pub mod isa;
 pub mod kernels;
 mod learnt_averaged;
 pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
-#[cfg(target_arch = "x86_64")]
-mod load_avx512;
-#[cfg(target_arch = "x86_64")]
-mod scaled_gather_avx512;
 mod semi_implicit_euler;
-#[cfg(target_arch = "x86_64")]
-mod spring_rows_avx512;
 mod state_bounds;
 
 pub use explicit_euler::ExplicitEuler;
-pub use grid_stencil::StageTimes;
+// The stencil's AVX-512F kernels, at the paths the methods' files use.
+#[cfg(target_arch = "x86_64")]
+use grid_stencil::{load_avx512, spring_rows_avx512};
+pub use grid_stencil::{StageTimes, StencilTuning};
+pub use isa::Isa;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};

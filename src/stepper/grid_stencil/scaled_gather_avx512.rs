@@ -1,4 +1,4 @@
-//! Stage 3 of the grid stencil for scaled terms ([`super::grid_stencil::RowMethod::SCALED_TERMS`])
+//! Stage 3 of the grid stencil for scaled terms ([`super::RowMethod::SCALED_TERMS`])
 //! on a CPU with AVX-512F, written with intrinsics: six sums of a chunk of eight particles in
 //! registers, over a group of twelve entries, each `± s · u` from an entry's two scalar rows and
 //! the three rows of its spring's `u`.
@@ -8,13 +8,13 @@
 //! and each addition is the scalar one per lane (nothing fused), in the entries' order, so the
 //! sums are the generic gather's bits (`tests/learnt_perf_equivalence.rs`).
 
-use super::grid_stencil::CHUNK;
 use super::spring_rows_avx512::{add, mul, sub};
+use super::CHUNK;
 use std::arch::x86_64::*;
 
 /// Entries of one group: the twelve of a built-in cloth's particle (structural, shear and
 /// bend springs, each from both ends).
-pub const ENTRIES: usize = super::grid_stencil::SCALED_GROUP;
+pub const ENTRIES: usize = super::SCALED_GROUP;
 const _: () = assert!(ENTRIES == 12, "twelve entries written out below");
 
 /// The whole chunks of columns of `sums` (row `3j + a`, each `n` long): `± s_j · u_a` for each

@@ -21,7 +21,7 @@
 //! exact per lane and nothing is fused, so every lane gives the bits of the scalar term
 //! (`tests/perf_equivalence.rs` and `tests/learnt_perf_equivalence.rs` compare them).
 
-use super::grid_stencil::{StateRow, CHUNK};
+use super::{StateRow, CHUNK};
 use std::arch::x86_64::*;
 
 /// Eight `f64` lanes.
@@ -137,7 +137,7 @@ fn lengths(xa: [&[f64]; 3], xb: [&[f64]; 3], c: usize) -> Lengths {
 }
 
 /// The terms of every spring `a[c] → b[b_first + c]` (`c` in `a_cols`), row `k` into
-/// `out[k]`, as [`super::grid_stencil::spring_terms`] computes them; with `longest`, also
+/// `out[k]`, as [`super::spring_terms`] computes them; with `longest`, also
 /// raises it to the largest `|x_a − x_b|²` (a NaN skipped). Returns false, having done
 /// nothing, for a row shorter than a chunk (the caller's scalar path then runs).
 ///

@@ -1,7 +1,7 @@
 //! Stage 1 of the grid stencil (the load) on a CPU with AVX-512F, written with intrinsics:
 //! each row's state from its `DVec3`s into structure-of-arrays rows
-//! ([`super::grid_stencil::StateRow`]), and the averaged assembly's external step
-//! ([`super::grid_stencil::RowMethod::adjust_row`]), eight particles at a time.
+//! ([`super::StateRow`]), and the averaged assembly's external step
+//! ([`super::RowMethod::adjust_row`]), eight particles at a time.
 //!
 //! Eight `DVec3`s are 24 `f64`s, three registers; each axis comes out of them with two
 //! permutations. The compiler kept both plain loops scalar (one field at a time, and for the

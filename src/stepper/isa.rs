@@ -1,0 +1,177 @@
+//! The instruction sets the kernels may use, detected once per process.
+//!
+//! Every kernel with a vector form checks the CPU here, not with `is_x86_feature_detected!` at
+//! its own site: [`Isa`] is the widest set a stepper lets its kernels use, and [`has_avx2`],
+//! [`has_avx512f`] and [`has_prefetchw`] are what the CPU has. The first call reads CPUID; the
+//! answers are cached, so a check in a row loop costs one load.
+//!
+//! Every form of every kernel gives the same bits: the choice changes only the speed.
+
+use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
+
+/// The widest instruction set a stepper's kernels may use: all give the same bits.
+///
+/// The per-spring and per-particle kernels ([`super::kernels`], [`super::learnt_kernels`]) have
+/// a plain and an AVX2 form; the grid stencil's stages ([`super::grid_stencil`]) also have
+/// AVX-512F builds, which run where the stepper's `Isa` is not [`Isa::Plain`] and the CPU has
+/// AVX-512F.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+pub enum Isa {
+    /// Plain scalar Rust (what the compiler vectorises for the baseline target).
+    #[default]
+    Plain,
+    /// AVX2, four `f64` lanes.
+    Avx2,
+    /// AVX-512F with AVX2, eight `f64` lanes.
+    Avx512,
+}
+
+impl Isa {
+    /// The form the steppers choose on this CPU: [`Isa::Avx2`] where it has AVX2, else
+    /// [`Isa::Plain`]. The per-spring and per-particle kernels are widest at AVX2 (a spring's
+    /// division takes as long per lane on 8 lanes as on 4); the stencil, given `Avx2`, runs its
+    /// AVX-512F builds where the CPU has them ([`Isa::widest`]).
+    #[must_use]
+    pub fn detect() -> Self {
+        if has_avx2() {
+            Isa::Avx2
+        } else {
+            Isa::Plain
+        }
+    }
+
+    /// The widest set this CPU has.
+    #[must_use]
+    pub fn widest() -> Self {
+        if has_avx512f() {
+            Isa::Avx512
+        } else {
+            Isa::detect()
+        }
+    }
+
+    /// Whether this set includes AVX2.
+    #[must_use]
+    pub fn has_avx2(self) -> bool {
+        self >= Isa::Avx2
+    }
+
+    /// Whether this set includes AVX-512F.
+    #[must_use]
+    pub fn has_avx512f(self) -> bool {
+        self >= Isa::Avx512
+    }
+
+    /// The name printed with a benchmark's machine: `plain`, `avx2` or `avx512f`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Plain => "plain",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512f",
+        }
+    }
+}
+
+/// Bits of the cached answers: set once the CPU has been read.
+const KNOWN: u8 = 1;
+const AVX2: u8 = 1 << 1;
+const AVX512F: u8 = 1 << 2;
+const PREFETCHW: u8 = 1 << 3;
+
+/// The CPU's features, read on the first call.
+#[inline]
+fn features() -> u8 {
+    static CACHE: AtomicU8 = AtomicU8::new(0);
+    match CACHE.load(Relaxed) {
+        0 => {
+            let found = read_features();
+            CACHE.store(found, Relaxed);
+            found
+        }
+        known => known,
+    }
+}
+
+#[cold]
+#[inline(never)]
+fn read_features() -> u8 {
+    let mut found = KNOWN;
+    #[cfg(target_arch = "x86_64")]
+    {
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        if avx2 {
+            found |= AVX2;
+        }
+        // The stencil's AVX-512F builds enable AVX2 too.
+        if avx2 && std::arch::is_x86_feature_detected!("avx512f") {
+            found |= AVX512F;
+        }
+        if cpuid_prefetchw() {
+            found |= PREFETCHW;
+        }
+    }
+    found
+}
+
+/// Whether the CPU has PREFETCHW (CPUID 8000_0001h, ECX bit 8), which
+/// `is_x86_feature_detected!` does not name on stable Rust.
+#[cfg(target_arch = "x86_64")]
+fn cpuid_prefetchw() -> bool {
+    // Leaf 8000_0000h gives the highest extended leaf.
+    use std::arch::x86_64::__cpuid;
+    __cpuid(0x8000_0000).eax >= 0x8000_0001 && __cpuid(0x8000_0001).ecx & (1 << 8) != 0
+}
+
+/// Whether the CPU has AVX2.
+#[inline]
+#[must_use]
+pub fn has_avx2() -> bool {
+    features() & AVX2 != 0
+}
+
+/// Whether the CPU has AVX-512F (and AVX2, which every such CPU has).
+#[inline]
+#[must_use]
+pub fn has_avx512f() -> bool {
+    features() & AVX512F != 0
+}
+
+/// Whether the CPU has PREFETCHW (a prefetch for writing).
+#[inline]
+#[must_use]
+pub fn has_prefetchw() -> bool {
+    features() & PREFETCHW != 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The cached answers are the standard library's, and the levels nest.
+    #[test]
+    fn the_cached_features_are_the_cpus() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 = std::arch::is_x86_feature_detected!("avx2");
+            assert_eq!(has_avx2(), avx2);
+            assert_eq!(has_avx512f(), avx2 && std::arch::is_x86_feature_detected!("avx512f"));
+        }
+        assert_eq!(Isa::detect().has_avx2(), has_avx2());
+        assert_eq!(Isa::widest().has_avx512f(), has_avx512f());
+        assert!(Isa::detect() <= Isa::Avx2 && Isa::detect() <= Isa::widest());
+        assert!(!Isa::Plain.has_avx2() && Isa::Avx2.has_avx2() && !Isa::Avx2.has_avx512f());
+        assert!(Isa::Avx512.has_avx2() && Isa::Avx512.has_avx512f());
+    }
+
+    /// The CPUID bit read for PREFETCHW is the one Linux reports as `3dnowprefetch`.
+    #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+    #[test]
+    fn prefetchw_detection_agrees_with_the_kernel() {
+        let Ok(cpuinfo) = std::fs::read_to_string("/proc/cpuinfo") else { return };
+        let Some(flags) = cpuinfo.lines().find(|l| l.starts_with("flags")) else { return };
+        let kernel = flags.split_whitespace().any(|f| f == "3dnowprefetch");
+        assert_eq!(has_prefetchw(), kernel, "CPUID 8000_0001h ECX bit 8 against /proc/cpuinfo");
+        assert_eq!(has_prefetchw(), kernel, "the cached answer");
+    }
+}
