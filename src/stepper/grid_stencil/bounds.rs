@@ -13,7 +13,8 @@ use std::ops::Range;
 
 /// Whether the particles of row `r` (of width `w`) keep within `bounds`, read from the state
 /// ring, where they are already in structure-of-arrays form: the particle check of
-/// [`StencilRunner::steps_within`] (its stretch check runs in [`spring_rows`]). The predicate
+/// [`StencilRunner::steps_within`](super::StencilRunner::steps_within) (its stretch check runs in
+/// [`spring_rows`](super::stages::spring_rows)). The predicate
 /// of [`StateBounds::holds`].
 #[inline(always)]
 pub(super) fn ring_particles_within(bounds: &StateBounds, r: usize, w: usize, ring: &[StateRow]) -> bool {
@@ -25,8 +26,9 @@ pub(super) fn ring_particles_within(bounds: &StateBounds, r: usize, w: usize, ri
 }
 
 /// Whether the springs starting on row `r` keep within `bounds`, read from a ring of rows
-/// `r..=r + 2` (the stretch check of [`StencilRunner::steps_within`] on the rows as they are,
-/// for a method whose load changes them; the other methods' check runs in [`spring_rows`]).
+/// `r..=r + 2` (the stretch check of [`StencilRunner::steps_within`](super::StencilRunner::steps_within) on the
+/// rows as they are,
+/// for a method whose load changes them; the other methods' check runs in [`spring_rows`](super::stages::spring_rows)).
 #[inline(always)]
 pub(super) fn ring_springs_within(stencil: &GridStencil, bounds: &StateBounds, r: usize, ring: &[StateRow]) -> bool {
     if !bounds.checks_stretch() {
@@ -53,7 +55,7 @@ pub(super) fn ring_springs_within(stencil: &GridStencil, bounds: &StateBounds, r
 
 /// Whether `test` holds for any column of the six rows `rows` (of one length), in chunks of
 /// [`CHUNK`] columns through fixed-size arrays with no early exit, so that the loop
-/// vectorises (as [`spring_terms`]); the last chunk overlaps the one before it, which leaves
+/// vectorises (as [`spring_terms`](super::spring_terms)); the last chunk overlaps the one before it, which leaves
 /// an "any" unchanged.
 #[inline(always)]
 pub(super) fn any_column(rows: [&[f64]; 6], test: impl Fn([f64; 6]) -> bool) -> bool {

@@ -14,7 +14,7 @@ use std::sync::atomic::AtomicUsize;
 use std::sync::atomic::Ordering::Relaxed;
 
 /// The two state buffers and the block scratch, shared by the threads of
-/// [`StencilRunner::steps`].
+/// [`StencilRunner::steps`](super::StencilRunner::steps).
 ///
 /// In step `k` every thread reads state `k`'s buffer (shared) and writes its own block's rows of
 /// the other (disjoint), and uses its own block's scratch; a barrier separates the steps.
@@ -199,7 +199,8 @@ impl SpinBarrier {
     }
 }
 
-/// How far the thread of one block is in [`StencilRunner::steps_within`]'s steps where the
+/// How far the thread of one block is in [`StencilRunner::steps_within`](super::StencilRunner::steps_within)'s
+/// steps where the
 /// blocks hand their border rows to their neighbours instead of meeting at a barrier: counts
 /// of states, on a line pair of its own, so that two blocks' counters never share a cache line.
 #[derive(Debug, Default)]
@@ -219,7 +220,8 @@ impl Clone for BlockProgress {
     }
 }
 
-/// Block `b`'s rows `own` (of `count` blocks) as [`StencilRunner::steps_within`] updates them
+/// Block `b`'s rows `own` (of `count` blocks) as
+/// [`StencilRunner::steps_within`](super::StencilRunner::steps_within) updates them
 /// where the blocks hand off: `[top, bottom, rest]`, the first and last [`MAX_ROW_OFFSET`] rows
 /// where a neighbour reads them (empty where there is no block on that side), then the others.
 pub(super) fn border_first(own: Range<usize>, b: usize, count: usize) -> [Range<usize>; 3] {

@@ -9,7 +9,8 @@ use glam::DVec3;
 /// operations (see the module docs).
 pub trait RowMethod: Sync {
     /// Whether [`RowMethod::adjust_row`] leaves the rows as they are (a copy of the state),
-    /// so that [`StencilRunner::steps_within`] can check the state in the ring, as it is
+    /// so that [`StencilRunner::steps_within`](super::StencilRunner::steps_within) can check the state in the ring,
+    /// as it is
     /// loaded. For a method that changes them (the averaged assembly's external step), each
     /// row is copied first, as it is, into a small ring of its own that the check reads.
     const RING_HOLDS_STATE: bool = true;
@@ -43,7 +44,7 @@ pub trait RowMethod: Sync {
     /// Stage 2: the terms of the springs on `direction` from `a[c]` to `b[c]`, into `out`:
     /// [`RowMethod::TERM_ROWS`] rows (channel-major then axis, or the scalars and then `u` with
     /// [`RowMethod::SCALED_TERMS`]), each as long as `a`; with `longest`,
-    /// also the largest `|x_a − x_b|²` (both through [`spring_terms`]).
+    /// also the largest `|x_a − x_b|²` (both through [`spring_terms`](super::spring_terms)).
     #[allow(clippy::too_many_arguments)]
     fn spring_row(
         &self,

@@ -58,6 +58,8 @@
 //! is the simple steppers' bits, for any number of blocks and threads
 //! (`tests/perf_equivalence.rs`, `tests/learnt_perf_equivalence.rs`).
 //!
+//! [`System::spring_forces_into`]: crate::system::System::spring_forces_into
+//!
 //! The thresholds between these modes (block sizes, whole blocks, hand-off, streaming) are a
 //! [`StencilTuning`], read once when a runner is built.
 //!

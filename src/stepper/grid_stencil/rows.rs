@@ -5,7 +5,7 @@ use crate::system::System;
 use glam::DVec3;
 
 /// The positions and velocities a step reads (the system's, or the other state buffer of
-/// [`StencilRunner::steps`]).
+/// [`StencilRunner::steps`](super::StencilRunner::steps)).
 #[derive(Debug, Clone, Copy)]
 pub struct State<'a> {
     /// Positions, m.
@@ -118,7 +118,8 @@ pub const CHUNK: usize = 8;
 /// Stage 2 for any method: `term(x_a, x_b, v_a, v_b)` of every spring `a[c] → b[b_first + c]`
 /// (`c` in `a_cols`), component `k` into `out[k]`; with `longest`, also raises it to the
 /// largest `|x_a − x_b|²` of the springs (for the stretch check of
-/// [`StencilRunner::steps_within`]: the compiler shares `x_a − x_b` and its square with a
+/// [`StencilRunner::steps_within`](super::StencilRunner::steps_within): the compiler shares `x_a − x_b` and its
+/// square with a
 /// term that computes them, so the check costs a maximum per spring).
 ///
 /// The columns run in chunks of [`CHUNK`] through fixed-size arrays, so the compiler knows

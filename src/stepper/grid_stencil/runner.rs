@@ -26,7 +26,7 @@ pub struct StencilRunner {
     pub(super) block_rows: usize,
     pub(super) blocks: Vec<BlockScratch>,
     /// Each block's lead sweep, where [`StencilRunner::steps`] steps two at a time
-    /// ([`step_pair_block`]; a grid that streams its state); empty otherwise.
+    /// ([`step_pair_block`](super::sweep::step_pair_block); a grid that streams its state); empty otherwise.
     pub(super) pairs: Vec<PairScratch>,
     /// Each block's progress, where the blocks hand off instead of meeting at a barrier.
     pub(super) progress: Vec<BlockProgress>,
@@ -188,7 +188,8 @@ impl StencilRunner {
     }
 
     /// Whether the blocks stepped whole keep their state between the steps of this call
-    /// ([`WholeBlock::keep`]); none holds a kept state now, as the caller may have changed the
+    /// ([`WholeBlock::keep`](super::scratch::WholeBlock::keep)); none holds a kept state now, as the caller may
+    /// have changed the
     /// system's since.
     pub(super) fn keep_whole_states(&mut self, keep: bool) {
         for whole in self.blocks.iter_mut().filter_map(|b| b.whole.as_mut()) {

@@ -19,7 +19,8 @@ const _: () = assert!(ENTRIES == 12, "twelve entries written out below");
 
 /// The whole chunks of columns of `sums` (row `3j + a`, each `n` long): `± s_j · u_a` for each
 /// entry `k` in order, with `rows[k] = [s₀, s₁, u_x, u_y, u_z]`, `−` where bit `k` of
-/// `NEGATIVE` is set, from `+0` when `FROM_ZERO` or else from the sums. Returns the columns done, `n − n % 8`; the caller sums
+/// `NEGATIVE` is set, from `+0` when `FROM_ZERO` or else from the sums. Returns the columns done, `n − n % 8`; the
+/// caller sums
 /// the rest.
 ///
 /// # Safety

@@ -31,7 +31,7 @@ pub(crate) struct BlockScratch {
     pub(super) sums: Vec<Vec<f64>>,
     /// A row of zeros: the spring row of an entry that lies outside the grid.
     pub(super) zeros: Vec<f64>,
-    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`]).
+    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`](super::RowMethod::TERM_ROWS)).
     pub(super) term_rows: usize,
     pub(super) width: usize,
     /// Whether the next state is written through `out_x`, `out_v` and streamed to memory.
@@ -39,27 +39,28 @@ pub(crate) struct BlockScratch {
     /// A row of the next state, before it is streamed.
     pub(super) out_x: Vec<DVec3>,
     pub(super) out_v: Vec<DVec3>,
-    /// Whether each stage is timed ([`StencilRunner::time_stages`]), and its times so far.
+    /// Whether each stage is timed ([`StencilRunner::time_stages`](super::StencilRunner::time_stages)), and its
+    /// times so far.
     pub(super) timing: bool,
     pub(super) stage_ns: [u64; STAGES],
     /// The state rows as they are, for checking a method whose load changes them (empty for
-    /// the others, see [`RowMethod::RING_HOLDS_STATE`]).
+    /// the others, see [`RowMethod::RING_HOLDS_STATE`](super::RowMethod::RING_HOLDS_STATE)).
     pub(super) unchanged: Vec<StateRow>,
     /// The scratch of the block stepped whole, where it fits
     /// [`StencilTuning::whole_block_max_bytes`].
     pub(super) whole: Option<WholeBlock>,
 }
 
-/// The scratch of a block stepped whole ([`step_whole_block`]), for up to `rows` rows.
+/// The scratch of a block stepped whole ([`step_whole_block`](super::whole::step_whole_block)), for up to `rows` rows.
 ///
 /// Rows are unpadded and follow each other, so that a direction's springs over all the rows
 /// are one long row: spring `(r, c) → (r + dr, c + dc)` is `i → i + dr·w + dc` for `i = r·w + c`.
 /// The long row also computes springs between the end of a row and the start of the next that
-/// do not exist; [`spring_block`] sets their terms to zero, as a ring row's padding is.
+/// do not exist; [`spring_block`](super::whole::spring_block) sets their terms to zero, as a ring row's padding is.
 #[derive(Debug)]
 pub(super) struct WholeBlock {
     pub(super) rows: usize,
-    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`]).
+    /// Rows a spring writes per direction ([`RowMethod::TERM_ROWS`](super::RowMethod::TERM_ROWS)).
     pub(super) term_rows: usize,
     /// The state of rows `halo..` (up to `rows + 2 · MAX_ROW_OFFSET` of them): particle
     /// `(r, c)` at column `(r − halo)·w + c`.
@@ -75,9 +76,10 @@ pub(super) struct WholeBlock {
     /// Zeros as long as a sum row: an entry of the stencil's order that a group lacks.
     pub(super) zeros: Vec<f64>,
     /// Whether the update writes the next state of the block's own rows back into `state`
-    /// too, as the next step of the same frame loads it ([`RowMethod::update_row_kept`]): set
-    /// for [`StencilRunner::steps_within`], where more steps follow, not for
-    /// [`StencilRunner::step`].
+    /// too, as the next step of the same frame loads it
+    /// ([`RowMethod::update_row_kept`](super::RowMethod::update_row_kept)): set
+    /// for [`StencilRunner::steps_within`](super::StencilRunner::steps_within), where more steps follow, not for
+    /// [`StencilRunner::step`](super::StencilRunner::step).
     pub(super) keep: bool,
     /// Whether `state`'s own rows hold the state the next step reads, written back by the
     /// step before: that step loads only the halo rows, its neighbours' (the same values as
@@ -258,7 +260,8 @@ impl BlockScratch {
     ///
     /// A compact ring keeps, per direction `dr` rows down, the springs of its last `dr + 1`
     /// rows (the gather of row `r` reads rows `r − dr` and `r`): 11 slots a full cloth instead
-    /// of `RING` = 3 for every direction (18). [`step_pair_block`]'s two sweeps use it, so that
+    /// of `RING` = 3 for every direction (18). [`step_pair_block`](super::sweep::step_pair_block)'s two sweeps use
+    /// it, so that
     /// both rings stay in the L2 cache (measured at 1024², one thread: the learnt steps 7–8 %
     /// faster). Smaller grids keep the full ring: there the compact one measured within ±3 % of
     /// it (64²–512², one and two threads).
@@ -325,7 +328,7 @@ pub(super) fn padded(width: usize) -> usize {
     (LINE + width + MAX_COL_OFFSET).next_multiple_of(LINE)
 }
 
-/// The scratch of a block's lead sweep in [`step_pair_block`], and the rows it hands on.
+/// The scratch of a block's lead sweep in [`step_pair_block`](super::sweep::step_pair_block), and the rows it hands on.
 #[derive(Debug, Clone, Default)]
 pub(super) struct PairScratch {
     /// The lead's rings (it never streams, and is never stepped whole).

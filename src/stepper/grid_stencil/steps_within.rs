@@ -33,7 +33,9 @@ impl StencilRunner {
     /// on a virtual machine costs as much as a small grid's step; threads that spin between
     /// steps are ready at once.
     ///
-    /// Small blocks stepped whole ([`StencilTuning::hand_off_max_block_particles`]) meet at no barrier: each
+    /// Small blocks stepped whole
+    /// ([`StencilTuning::hand_off_max_block_particles`](super::StencilTuning::hand_off_max_block_particles)) meet
+    /// at no barrier: each
     /// step writes the block's border rows first (the [`MAX_ROW_OFFSET`] rows a neighbour reads),
     /// hands them off, and then writes its other rows, while a neighbour may already start its
     /// next step; a block waits only for its neighbours to hand off the state it reads (which
@@ -47,7 +49,8 @@ impl StencilRunner {
     /// where every thread sees whether any of them found a break, and all stop together. The
     /// state of the last step is checked after it, in a pass of its own.
     ///
-    /// On a grid that streams its state ([`StencilTuning::pair_min_bytes`]), the steps run in pairs, one
+    /// On a grid that streams its state ([`StencilTuning::pair_min_bytes`](super::StencilTuning::pair_min_bytes)),
+    /// the steps run in pairs, one
     /// barrier a pair (`step_pair_block`; a last odd step alone): each pair reads state `k`'s
     /// buffer and writes state `k + 2` into the other. The lead sweep checks state `k` as above,
     /// the trail sweep state `k + 1` as it loads it; where state `k + 1` broke the bounds, every

@@ -2,7 +2,7 @@
 
 use super::scratch::BlockScratch;
 
-/// The stages of [`step_block`] that [`StageTimes`] times, in its order.
+/// The stages of [`step_block`](super::sweep::step_block) that [`StageTimes`] times, in its order.
 pub(super) const STAGES: usize = 6;
 pub(super) const LOAD: usize = 0;
 pub(super) const SPRINGS: usize = 1;
@@ -11,7 +11,8 @@ pub(super) const UPDATE: usize = 3;
 pub(super) const CHECK: usize = 4;
 pub(super) const WAIT: usize = 5;
 
-/// Time spent in each stage of the stencil's steps since [`StencilRunner::time_stages`]
+/// Time spent in each stage of the stencil's steps since
+/// [`StencilRunner::time_stages`](super::StencilRunner::time_stages)
 /// turned timing on, summed over the blocks (so over the threads: CPU time, not wall time).
 /// `regcloth bench --stages` prints it. Timing reads the clock about five times a row, which
 /// costs a few percent of a step.
@@ -54,7 +55,7 @@ impl StageTimes {
     }
 }
 
-/// Laps of the stages of one [`step_block`], when timed.
+/// Laps of the stages of one [`step_block`](super::sweep::step_block), when timed.
 pub(super) struct StageClock {
     pub(super) last: Option<std::time::Instant>,
     pub(super) ns: [u64; STAGES],

@@ -16,11 +16,12 @@ use crate::system::System;
 use glam::DVec3;
 use std::ops::Range;
 
-/// [`step_block`] for a block whose scratch fits [`WHOLE_BLOCK_MAX_BYTES`]: the same stages,
+/// [`step_block`](super::sweep::step_block) for a block whose scratch fits
+/// [`StencilTuning::whole_block_max_bytes`](super::StencilTuning::whole_block_max_bytes): the same stages,
 /// each once over all the block's rows (see [`WholeBlock`]), with the same bits.
 ///
 /// With `bounds`, the state is checked in a pass of its own before the step
-/// ([`rows_within`] on the block's rows): its verdict over the blocks is the fused check's.
+/// ([`rows_within`](super::bounds::rows_within) on the block's rows): its verdict over the blocks is the fused check's.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn step_whole_block<K: RowMethod>(
     isa: Isa,
@@ -165,7 +166,7 @@ pub(super) fn load_block<K: RowMethod>(
 /// row's last (zeros for rows whose springs would leave the grid). The springs that long row
 /// computes between two rows, which do not exist, get zero terms. Halo rows (above
 /// `first_own`) get zeros for the directions whose springs do not reach the block, as
-/// [`spring_rows`] leaves them out.
+/// [`spring_rows`](super::stages::spring_rows) leaves them out.
 #[inline(always)]
 pub(super) fn spring_block<K: RowMethod>(
     stencil: &GridStencil,
@@ -222,7 +223,7 @@ pub(super) fn spring_block<K: RowMethod>(
 }
 
 /// Stage 3 of a block stepped whole: the sums of every particle of rows `own` as
-/// [`gather_row`] makes them, each entry one long row over all of them. An entry's spring
+/// [`gather_row`](super::gather::gather_row) makes them, each entry one long row over all of them. An entry's spring
 /// rows above the grid are the zeros in front of each plane.
 #[inline(always)]
 pub(super) fn gather_block<K: RowMethod>(
