@@ -58,7 +58,7 @@ pub trait RowMethod: Sync {
     );
 
     /// Stage 2 on a CPU with AVX-512F: [`RowMethod::spring_row`]'s terms written with
-    /// intrinsics (see `src/stepper/spring_rows_avx512.rs`). Returns false, having done nothing,
+    /// intrinsics (see `src/stepper/grid_stencil/spring_rows_avx512.rs`). Returns false, having done nothing,
     /// where the method has no such form (the default) or the row is too short; the engine
     /// then calls [`RowMethod::spring_row`].
     ///
