@@ -6,6 +6,7 @@
 
 use super::progress::Progress;
 use regcloth::experiments::bench::{self, Method, Timing};
+use regcloth::stepper::StageTimes;
 
 /// Arguments of `regcloth bench`.
 #[derive(Debug, clap::Args)]
@@ -328,7 +329,7 @@ fn case_columns(r: &bench::CaseResult) -> String {
 /// The heading of a stage table: `first` (the case's columns and any of the table's own), then
 /// the stages' names and `last`.
 fn stage_heading(first: &str, last: Option<&str>, width: usize) -> String {
-    let names = bench::StageMs::NAMES.iter().chain(last.as_slice()).map(|n| n.to_string());
+    let names = StageTimes::NAMES.iter().chain(last.as_slice()).map(|n| n.to_string());
     stage_line(&format!("{:<17} {:<22} {:>3}{first}", "scene", "method", "thr"), names, width)
 }
 

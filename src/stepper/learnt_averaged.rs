@@ -35,7 +35,7 @@
 //!
 //! [`averaged_increment`] is the simple per-particle form of stage 2, kept as the reference
 //! ([`SimpleLearntAveraged`] steps with it). [`LearntAveraged`] is the fast stepper every
-//! command uses. On a grid cloth it runs as the row stencil of [`super::grid_stencil`]
+//! command uses: the engine of [`super::engine`] over [`AveragedMethod`]. On a grid cloth it runs as the row stencil of [`super::grid_stencil`]
 //! ([`Strategy::Stencil`], which [`Strategy::Auto`] takes wherever it applies; AVX-512F
 //! where the CPU has it): no index lists, each spring once, the stages row by row. On other
 //! systems stage 1 runs in parallel chunks; stage 2 computes each spring's geometry
@@ -45,47 +45,28 @@
 //! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, Columns, ColumnsMut, RowMethod, StateRow, StencilRunner};
-use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::engine::{FastStepper, StepMethod, Strategy};
+use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};
+use super::kernels::{self, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, LearntLayout};
-use super::{StageTimes, StateBounds, Stepper, Strategy};
+use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, ClassFrames};
+use super::Stepper;
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// The paper's averaged assembly of a learnt spring model `M`: the fast stepper.
+/// The paper's averaged assembly of a learnt spring model `M`: the fast stepper, the
+/// [`FastStepper`] engine over [`AveragedMethod`].
 ///
 /// `prepare` reads the springs' topology and rest lengths into its layout: call it again
 /// after changing them (a `step` on a system of another shape rebuilds it, allocating once).
 /// Particle masses, pins and external forces are read at every step. `step` does not
 /// allocate.
-#[derive(Debug, Clone)]
-pub struct LearntAveraged<M> {
-    model: M,
-    strategy: Strategy,
-    plain: bool,
-    layout: Option<LearntLayout>,
-    terms: Vec<AveragedBlock>,
-    next_position: Vec<DVec3>,
-    next_velocity: Vec<DVec3>,
-    /// The grid stencil, when it runs.
-    stencil: Option<AveragedStencil>,
-}
+pub type LearntAveraged<M> = FastStepper<AveragedMethod<M>>;
 
-/// What the stencil form of the averaged assembly reads besides the state.
-#[derive(Debug, Clone)]
-struct AveragedStencil {
-    runner: StencilRunner,
-    /// The frame of each stencil direction.
-    frames: Vec<ClassFrame>,
-    /// `1/n` of every particle's valence `n` (0 where `n = 0`), as [`average`] computes it.
-    inv_valence: Vec<f64>,
-}
-
-impl<M: SpringModel> LearntAveraged<M> {
+impl<M: SpringModel> FastStepper<AveragedMethod<M>> {
     /// Wraps a fitted model.
     #[must_use]
     pub fn new(model: M) -> Self {
@@ -95,99 +76,113 @@ impl<M: SpringModel> LearntAveraged<M> {
     /// A stepper with a fixed strategy (benchmarks and tests).
     #[must_use]
     pub fn with_strategy(model: M, strategy: Strategy) -> Self {
-        LearntAveraged {
-            model,
-            strategy,
-            plain: false,
-            layout: None,
-            terms: Vec::new(),
-            next_position: Vec::new(),
-            next_velocity: Vec::new(),
-            stencil: None,
-        }
+        FastStepper::with_method(AveragedMethod { model }, strategy)
+    }
+}
+
+/// The averaged assembly of a learnt spring model `M` as a [`StepMethod`].
+#[derive(Debug, Clone)]
+pub struct AveragedMethod<M> {
+    model: M,
+}
+
+/// What the stencil form of the averaged assembly reads besides the state.
+#[derive(Debug, Clone)]
+pub struct AveragedStencil {
+    /// The frame of each stencil direction.
+    frames: Vec<ClassFrame>,
+    /// `1/n` of every particle's valence `n` (0 where `n = 0`), as [`average`] computes it.
+    inv_valence: Vec<f64>,
+}
+
+/// The scratch of the averaged assembly's per-spring and per-particle forms.
+#[derive(Debug, Clone, Default)]
+pub struct AveragedScratch {
+    /// Training-frame scales per spring class.
+    frames: ClassFrames,
+    /// Per-spring terms ([`Strategy::PerSpring`]).
+    terms: Vec<AveragedBlock>,
+    /// The next state ([`Strategy::PerParticle`]).
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
+}
+
+impl<M: SpringModel> StepMethod for AveragedMethod<M> {
+    const NAME: &'static str = "learnt-averaged";
+    const PER_SPRING_MAX_SPRINGS: usize = lk::AVERAGED_PER_SPRING_MAX_SPRINGS;
+
+    type Rows<'a>
+        = AveragedRows<'a, M>
+    where
+        M: 'a;
+    type Stencil = AveragedStencil;
+    type Scratch = AveragedScratch;
+
+    fn check_dt(&self, dt: f64) -> Result<()> {
+        crate::learning::check_dt(self.model.frame().dt, dt)
     }
 
-    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
-    /// Takes effect at the next `prepare`.
-    #[must_use]
-    pub fn plain_kernels(mut self) -> Self {
-        self.plain = true;
-        self
+    fn stencil(&self, system: &System, grid: &GridStencil) -> AveragedStencil {
+        let frames = lk::class_frames(&grid.classes(), self.model.frame().rest_length);
+        let inv_valence = (0..system.len())
+            .map(|p| match system.adjacency.valence(p) {
+                0 => 0.0,
+                n => 1.0 / n as f64,
+            })
+            .collect();
+        AveragedStencil { frames, inv_valence }
     }
 
-    /// The strategy `prepare` settled on (`None` before the first `prepare`).
-    #[must_use]
-    pub fn chosen_strategy(&self) -> Option<Strategy> {
-        if self.stencil.is_some() {
-            return Some(Strategy::Stencil);
-        }
-        self.layout.as_ref().map(|l| l.chosen)
+    fn stencil_fits(stencil: &AveragedStencil, system: &System) -> bool {
+        stencil.inv_valence.len() == system.len()
     }
 
-    fn prepare_layout(&mut self, system: &System) -> Result<()> {
-        self.stencil = None;
-        if let Some(runner) = grid_stencil::runner_for::<AveragedRows<'_, M>>(system, self.strategy)? {
-            let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
-            let inv_valence = (0..system.len())
-                .map(|p| match system.adjacency.valence(p) {
-                    0 => 0.0,
-                    n => 1.0 / n as f64,
-                })
-                .collect();
-            self.stencil = Some(AveragedStencil { runner, frames, inv_valence });
-            self.layout = None;
-            return Ok(());
-        }
-        let layout = LearntLayout::build(
-            system,
-            self.model.frame().rest_length,
-            self.strategy,
-            lk::AVERAGED_PER_SPRING_MAX_SPRINGS,
-            self.plain,
-        )?;
-        let (n, m) = match layout.chosen {
+    fn rows<'a>(&'a self, stencil: &'a AveragedStencil) -> AveragedRows<'a, M> {
+        // All three stages per row (the external step as the rows are loaded).
+        AveragedRows { model: &self.model, frames: &stencil.frames, inv_valence: &stencil.inv_valence }
+    }
+
+    fn prepare_scratch(&self, system: &System, layout: &StepLayout, chosen: Strategy, scratch: &mut AveragedScratch) {
+        let (n, m) = match chosen {
             Strategy::PerSpring => (0, system.springs.len()),
             _ => (system.len(), 0),
         };
-        self.terms.clear();
-        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 7]);
-        self.next_position.clear();
-        self.next_position.resize(n, DVec3::ZERO);
-        self.next_velocity.clear();
-        self.next_velocity.resize(n, DVec3::ZERO);
-        self.layout = Some(layout);
-        Ok(())
+        scratch.frames = lk::class_frames(&layout.classes.classes, self.model.frame().rest_length);
+        scratch.terms.clear();
+        scratch.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 7]);
+        scratch.next_position.clear();
+        scratch.next_position.resize(n, DVec3::ZERO);
+        scratch.next_velocity.clear();
+        scratch.next_velocity.resize(n, DVec3::ZERO);
     }
 
-    fn fits(&self, system: &System) -> bool {
-        if let Some(st) = &self.stencil {
-            return st.runner.fits(system) && st.inv_valence.len() == system.len();
-        }
-        match &self.layout {
-            Some(l) if l.fits(system) => match l.chosen {
-                Strategy::PerSpring => self.terms.len() == lk::blocks(system.springs.len()),
-                _ => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
-            },
-            _ => false,
+    fn scratch_fits(scratch: &AveragedScratch, system: &System, chosen: Strategy) -> bool {
+        match chosen {
+            Strategy::PerSpring => scratch.terms.len() == lk::blocks(system.springs.len()),
+            _ => scratch.next_position.len() == system.len() && scratch.next_velocity.len() == system.len(),
         }
     }
 
-    fn step_per_spring(&mut self, system: &mut System) {
-        let Some(l) = &self.layout else { return };
+    /// 1. the external step; 2.-3. each spring's predictions for both its ends once, averaged
+    /// per particle by a gather, applied.
+    fn step_per_spring(&self, layout: &StepLayout, scratch: &mut AveragedScratch, system: &mut System, dt: f64) {
+        external_step(system, dt);
         let model = &self.model;
+        let AveragedScratch { frames, terms, .. } = scratch;
+        let frames = &frames[..];
         {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
-            let class_of = &l.layout.classes.of_spring;
-            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK / kernels::LANES, |first, out| {
+            let class_of = &layout.classes.of_spring;
+            kernels::for_each_chunk(terms, SPRING_CHUNK / kernels::LANES, |first, out| {
                 let first = first * kernels::LANES;
-                lk::averaged_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
+                lk::averaged_pass(layout.isa, model, first, out, springs, class_of, frames, x, v);
             });
         }
         let adj = &system.adjacency;
         let ps = &mut system.particles;
         let inv_mass = &ps.inv_mass;
-        let terms = &self.terms;
+        let terms = &*terms;
         kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
@@ -196,7 +191,7 @@ impl<M: SpringModel> LearntAveraged<M> {
                 }
                 let r = adj.range(p);
                 let n = r.len();
-                let (sx, sv) = lk::gather_averaged(&l.layout.signed_spring[r], terms);
+                let (sx, sv) = lk::gather_averaged(&layout.signed_spring[r], terms);
                 let (dx, dv) = average(sx, sv, n);
                 xs[k] += dx;
                 vs[k] += dv;
@@ -204,13 +199,17 @@ impl<M: SpringModel> LearntAveraged<M> {
         });
     }
 
-    fn step_per_particle(&mut self, system: &mut System) {
-        let Some(l) = &self.layout else { return };
+    /// 1. the external step; 2.-3. each particle's predictions of its own springs, averaged,
+    /// applied.
+    fn step_per_particle(&self, layout: &StepLayout, scratch: &mut AveragedScratch, system: &mut System, dt: f64) {
+        external_step(system, dt);
         let model = &self.model;
         let adj = &system.adjacency;
         let ps = &system.particles;
         let (x, v) = (&ps.position, &ps.velocity);
-        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        let AveragedScratch { frames, next_position, next_velocity, .. } = scratch;
+        let frames = &frames[..];
+        kernels::for_each_chunk2(next_position, next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
                 let (xp, vp) = (x[p], v[p]);
@@ -221,13 +220,13 @@ impl<M: SpringModel> LearntAveraged<M> {
                 let r = adj.range(p);
                 let n = r.len();
                 let (sx, sv) =
-                    lk::averaged_gather_twice(l.layout.isa, model, xp, vp, &l.layout.neighbours[r], &l.frames, x, v);
+                    lk::averaged_gather_twice(layout.isa, model, xp, vp, &layout.neighbours[r], frames, x, v);
                 let (dx, dv) = average(sx, sv, n);
                 (xs[k], vs[k]) = (xp + dx, vp + dv);
             }
         });
-        std::mem::swap(&mut system.particles.position, &mut self.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+        std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
     }
 }
 
@@ -262,66 +261,6 @@ fn external_step(system: &mut System, dt: f64) {
 /// Minimum particles per rayon task of the simple steppers: smaller scenes run on the calling
 /// thread.
 pub(crate) const PARTICLES_PER_TASK: usize = 2048;
-
-impl<M: SpringModel> Stepper for LearntAveraged<M> {
-    fn name(&self) -> &'static str {
-        "learnt-averaged"
-    }
-
-    fn strategy(&self) -> Option<Strategy> {
-        self.chosen_strategy()
-    }
-
-    fn time_stages(&mut self, on: bool) -> bool {
-        self.stencil.as_mut().map(|st| &mut st.runner).map(|runner| runner.time_stages(on)).is_some()
-    }
-
-    fn stage_times(&self) -> Option<StageTimes> {
-        self.stencil.as_ref().map(|st| &st.runner).map(StencilRunner::stage_times)
-    }
-
-    fn block_stage_times(&self) -> Vec<StageTimes> {
-        self.stencil.as_ref().map(|st| st.runner.block_stage_times()).unwrap_or_default()
-    }
-
-    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)?;
-        self.prepare_layout(system)
-    }
-
-    fn step(&mut self, system: &mut System, dt: f64) {
-        if !self.fits(system) {
-            // Not prepared for this system: prepare now (allocates, once) rather than fail.
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        if let Some(st) = &mut self.stencil {
-            // All three stages per row (the external step as the rows are loaded).
-            let method = AveragedRows { model: &self.model, frames: &st.frames, inv_valence: &st.inv_valence };
-            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-            st.runner.step(isa, &method, system, dt);
-            return;
-        }
-        // 1. External step.
-        external_step(system, dt);
-        // 2.-3. Predictions averaged per particle, applied.
-        match self.chosen_strategy() {
-            Some(Strategy::PerSpring) => self.step_per_spring(system),
-            _ => self.step_per_particle(system),
-        }
-    }
-
-    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
-        if !self.fits(system) {
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        if let Some(st) = &mut self.stencil {
-            let method = AveragedRows { model: &self.model, frames: &st.frames, inv_valence: &st.inv_valence };
-            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-            return st.runner.steps_within(isa, &method, system, dt, n, bounds);
-        }
-        super::steps_one_by_one(self, system, dt, n, bounds)
-    }
-}
 
 /// The simple averaged stepper: a serial external step, [`averaged_increment`] per particle
 /// into two buffers, then applied. The reference the fast [`LearntAveraged`] is tested against.
@@ -418,7 +357,7 @@ pub(crate) fn apply(ps: &mut crate::system::Particles, dx: &[DVec3], dv: &[DVec3
 /// The terms are scaled ([`RowMethod::SCALED_TERMS`]): a spring stores the four scalars
 /// `σ⁻¹ predict(…)` and `u` once, seven rows instead of twelve, and the gather forms each
 /// `σ⁻¹ predict(…) · u` (its spring stage was bound by the twelve rows' stores).
-struct AveragedRows<'a, M> {
+pub struct AveragedRows<'a, M> {
     model: &'a M,
     /// The frame of each stencil direction.
     frames: &'a [ClassFrame],

@@ -36,7 +36,7 @@
 //!
 //! [`superposed_increment`] is the simple per-particle form of the formulas above, kept as
 //! the reference ([`SimpleLearntSuperposed`] steps with it). [`LearntSuperposed`] is the fast
-//! stepper every command uses. On a grid cloth it runs as the row stencil of
+//! stepper every command uses, the engine of [`super::engine`] over [`SuperposedMethod`]. On a grid cloth it runs as the row stencil of
 //! [`super::grid_stencil`] ([`Strategy::Stencil`], which [`Strategy::Auto`] takes wherever it
 //! applies; AVX-512F where the CPU has it). On other systems each spring is evaluated once
 //! into a per-spring buffer and
@@ -45,38 +45,29 @@
 //! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
 //! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
-use super::grid_stencil::{self, Columns, ColumnsMut, RowMethod, StateRow, StencilRunner};
-use super::kernels::{self, Isa, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::engine::{FastStepper, StepMethod, Strategy};
+use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};
+use super::kernels::{self, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
 use super::learnt_averaged::{apply, PARTICLES_PER_TASK};
 use super::learnt_frame::to_training_frame;
-use super::learnt_kernels::{self as lk, ClassFrame, LearntLayout, SuperposedBlock};
-use super::{StageTimes, StateBounds, Stepper, Strategy};
+use super::learnt_kernels::{self as lk, ClassFrame, ClassFrames, SuperposedBlock};
+use super::Stepper;
 use crate::error::Result;
 use crate::learning::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
 
-/// The superposed assembly of a learnt spring model `M`: the fast stepper.
+/// The superposed assembly of a learnt spring model `M`: the fast stepper, the
+/// [`FastStepper`] engine over [`SuperposedMethod`].
 ///
 /// `prepare` reads the springs' topology and rest lengths into its layout: call it again
 /// after changing them (a `step` on a system of another shape rebuilds it, allocating once).
 /// Particle masses, pins and external forces are read at every step. `step` does not
 /// allocate.
-#[derive(Debug, Clone)]
-pub struct LearntSuperposed<M> {
-    model: M,
-    strategy: Strategy,
-    plain: bool,
-    layout: Option<LearntLayout>,
-    terms: Vec<SuperposedBlock>,
-    next_position: Vec<DVec3>,
-    next_velocity: Vec<DVec3>,
-    /// The grid stencil and the frame of each of its directions, when it runs.
-    stencil: Option<(StencilRunner, Vec<ClassFrame>)>,
-}
+pub type LearntSuperposed<M> = FastStepper<SuperposedMethod<M>>;
 
-impl<M: SpringModel> LearntSuperposed<M> {
+impl<M: SpringModel> FastStepper<SuperposedMethod<M>> {
     /// Wraps a fitted model.
     #[must_use]
     pub fn new(model: M) -> Self {
@@ -86,75 +77,26 @@ impl<M: SpringModel> LearntSuperposed<M> {
     /// A stepper with a fixed strategy (benchmarks and tests).
     #[must_use]
     pub fn with_strategy(model: M, strategy: Strategy) -> Self {
-        LearntSuperposed {
-            model,
-            strategy,
-            plain: false,
-            layout: None,
-            terms: Vec::new(),
-            next_position: Vec::new(),
-            next_velocity: Vec::new(),
-            stencil: None,
-        }
+        FastStepper::with_method(SuperposedMethod { model }, strategy)
     }
+}
 
-    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
-    /// Takes effect at the next `prepare`.
-    #[must_use]
-    pub fn plain_kernels(mut self) -> Self {
-        self.plain = true;
-        self
-    }
+/// The superposed assembly of a learnt spring model `M` as a [`StepMethod`].
+#[derive(Debug, Clone)]
+pub struct SuperposedMethod<M> {
+    model: M,
+}
 
-    /// The strategy `prepare` settled on (`None` before the first `prepare`).
-    #[must_use]
-    pub fn chosen_strategy(&self) -> Option<Strategy> {
-        if self.stencil.is_some() {
-            return Some(Strategy::Stencil);
-        }
-        self.layout.as_ref().map(|l| l.chosen)
-    }
-
-    fn prepare_layout(&mut self, system: &System) -> Result<()> {
-        self.stencil = None;
-        if let Some(runner) = grid_stencil::runner_for::<SuperposedRows<'_, M>>(system, self.strategy)? {
-            let frames = lk::class_frames(&runner.stencil().classes(), self.model.frame().rest_length);
-            self.stencil = Some((runner, frames));
-            self.layout = None;
-            return Ok(());
-        }
-        let layout = LearntLayout::build(
-            system,
-            self.model.frame().rest_length,
-            self.strategy,
-            lk::SUPERPOSED_PER_SPRING_MAX_SPRINGS,
-            self.plain,
-        )?;
-        let n = system.len();
-        let m = if layout.chosen == Strategy::PerSpring { system.springs.len() } else { 0 };
-        self.terms.clear();
-        self.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 3]);
-        self.next_position.clear();
-        self.next_position.resize(n, DVec3::ZERO);
-        self.next_velocity.clear();
-        self.next_velocity.resize(n, DVec3::ZERO);
-        self.layout = Some(layout);
-        Ok(())
-    }
-
-    fn fits(&self, system: &System) -> bool {
-        if let Some((runner, _)) = &self.stencil {
-            return runner.fits(system);
-        }
-        match &self.layout {
-            Some(l) if l.fits(system) => {
-                (l.chosen != Strategy::PerSpring || self.terms.len() == lk::blocks(system.springs.len()))
-                    && self.next_position.len() == system.len()
-                    && self.next_velocity.len() == system.len()
-            }
-            _ => false,
-        }
-    }
+/// The scratch of the superposed assembly's per-spring and per-particle forms.
+#[derive(Debug, Clone, Default)]
+pub struct SuperposedScratch {
+    /// Training-frame scales per spring class.
+    frames: ClassFrames,
+    /// Per-spring terms ([`Strategy::PerSpring`]).
+    terms: Vec<SuperposedBlock>,
+    /// The next state (both forms: the gather reads the other ends' old positions).
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
 }
 
 /// The per-particle update of the superposed assembly from the spring sums `(sx, sv)`: the
@@ -180,25 +122,60 @@ pub fn superposed_update(
     (x + dx, v + dv)
 }
 
-impl<M: SpringModel> LearntSuperposed<M> {
-    fn step_stencil(&mut self, system: &mut System, dt: f64) {
-        let Some((runner, frames)) = &mut self.stencil else { return };
-        let frame = self.model.frame();
-        let method = SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass };
-        let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-        runner.step(isa, &method, system, dt);
+impl<M: SpringModel> StepMethod for SuperposedMethod<M> {
+    const NAME: &'static str = "learnt-superposed";
+    const PER_SPRING_MAX_SPRINGS: usize = lk::SUPERPOSED_PER_SPRING_MAX_SPRINGS;
+
+    type Rows<'a>
+        = SuperposedRows<'a, M>
+    where
+        M: 'a;
+    /// The frame of each stencil direction.
+    type Stencil = Vec<ClassFrame>;
+    type Scratch = SuperposedScratch;
+
+    fn check_dt(&self, dt: f64) -> Result<()> {
+        crate::learning::check_dt(self.model.frame().dt, dt)
     }
 
-    fn step_per_spring(&mut self, system: &mut System, dt: f64) {
-        let Some(l) = &self.layout else { return };
+    fn stencil(&self, _system: &System, grid: &GridStencil) -> Vec<ClassFrame> {
+        lk::class_frames(&grid.classes(), self.model.frame().rest_length)
+    }
+
+    fn rows<'a>(&'a self, frames: &'a Vec<ClassFrame>) -> SuperposedRows<'a, M> {
+        let frame = self.model.frame();
+        SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass }
+    }
+
+    fn prepare_scratch(&self, system: &System, layout: &StepLayout, chosen: Strategy, scratch: &mut SuperposedScratch) {
+        let n = system.len();
+        let m = if chosen == Strategy::PerSpring { system.springs.len() } else { 0 };
+        scratch.frames = lk::class_frames(&layout.classes.classes, self.model.frame().rest_length);
+        scratch.terms.clear();
+        scratch.terms.resize(lk::blocks(m), [[0.0; kernels::LANES]; 3]);
+        scratch.next_position.clear();
+        scratch.next_position.resize(n, DVec3::ZERO);
+        scratch.next_velocity.clear();
+        scratch.next_velocity.resize(n, DVec3::ZERO);
+    }
+
+    fn scratch_fits(scratch: &SuperposedScratch, system: &System, chosen: Strategy) -> bool {
+        (chosen != Strategy::PerSpring || scratch.terms.len() == lk::blocks(system.springs.len()))
+            && scratch.next_position.len() == system.len()
+            && scratch.next_velocity.len() == system.len()
+    }
+
+    fn step_per_spring(&self, layout: &StepLayout, scratch: &mut SuperposedScratch, system: &mut System, dt: f64) {
         let model = &self.model;
+        let SuperposedScratch { frames, terms, next_position, next_velocity } = scratch;
+        let frames = &frames[..];
         {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
-            let class_of = &l.layout.classes.of_spring;
-            kernels::for_each_chunk(&mut self.terms, SPRING_CHUNK / kernels::LANES, |first, out| {
+            let class_of = &layout.classes.of_spring;
+            kernels::for_each_chunk(terms, SPRING_CHUNK / kernels::LANES, |first, out| {
                 let first = first * kernels::LANES;
-                lk::superposed_pass(l.layout.isa, model, first, out, springs, class_of, &l.frames, x, v);
+                lk::superposed_pass(layout.isa, model, first, out, springs, class_of, frames, x, v);
             });
         }
         let gravity = system.gravity;
@@ -206,9 +183,9 @@ impl<M: SpringModel> LearntSuperposed<M> {
         let adj = &system.adjacency;
         let ps = &system.particles;
         let (x, v) = (&ps.position, &ps.velocity);
-        let terms = &self.terms;
+        let terms = &*terms;
         // Into the second state buffer: the gather reads the other ends' old positions.
-        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        kernels::for_each_chunk2(next_position, next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
                 let (xp, vp) = (x[p], v[p]);
@@ -219,23 +196,24 @@ impl<M: SpringModel> LearntSuperposed<M> {
                 }
                 let r = adj.range(p);
                 let (sx, sv) =
-                    lk::gather_superposed(xp, &l.layout.neighbours[r.clone()], &l.layout.signed_spring[r], x, terms);
+                    lk::gather_superposed(xp, &layout.neighbours[r.clone()], &layout.signed_spring[r], x, terms);
                 (xs[k], vs[k]) = superposed_update(xp, vp, sx, sv, training_mass, w, ps.external_force[p], gravity, dt);
             }
         });
-        std::mem::swap(&mut system.particles.position, &mut self.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
+        std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
     }
 
-    fn step_per_particle(&mut self, system: &mut System, dt: f64) {
-        let Some(l) = &self.layout else { return };
+    fn step_per_particle(&self, layout: &StepLayout, scratch: &mut SuperposedScratch, system: &mut System, dt: f64) {
         let model = &self.model;
         let gravity = system.gravity;
         let training_mass = model.frame().mass;
         let adj = &system.adjacency;
         let ps = &system.particles;
         let (x, v) = (&ps.position, &ps.velocity);
-        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        let SuperposedScratch { frames, next_position, next_velocity, .. } = scratch;
+        let frames = &frames[..];
+        kernels::for_each_chunk2(next_position, next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
                 let (xp, vp) = (x[p], v[p]);
@@ -244,65 +222,13 @@ impl<M: SpringModel> LearntSuperposed<M> {
                     (xs[k], vs[k]) = (xp, vp);
                     continue;
                 }
-                let nb = &l.layout.neighbours[adj.range(p)];
-                let (sx, sv) = lk::superposed_gather_twice(l.layout.isa, model, xp, vp, nb, &l.frames, x, v);
+                let nb = &layout.neighbours[adj.range(p)];
+                let (sx, sv) = lk::superposed_gather_twice(layout.isa, model, xp, vp, nb, frames, x, v);
                 (xs[k], vs[k]) = superposed_update(xp, vp, sx, sv, training_mass, w, ps.external_force[p], gravity, dt);
             }
         });
-        std::mem::swap(&mut system.particles.position, &mut self.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
-    }
-}
-
-impl<M: SpringModel> Stepper for LearntSuperposed<M> {
-    fn name(&self) -> &'static str {
-        "learnt-superposed"
-    }
-
-    fn strategy(&self) -> Option<Strategy> {
-        self.chosen_strategy()
-    }
-
-    fn time_stages(&mut self, on: bool) -> bool {
-        self.stencil.as_mut().map(|(runner, _)| runner).map(|runner| runner.time_stages(on)).is_some()
-    }
-
-    fn stage_times(&self) -> Option<StageTimes> {
-        self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
-    }
-
-    fn block_stage_times(&self) -> Vec<StageTimes> {
-        self.stencil.as_ref().map(|(runner, _)| runner.block_stage_times()).unwrap_or_default()
-    }
-
-    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)?;
-        self.prepare_layout(system)
-    }
-
-    fn step(&mut self, system: &mut System, dt: f64) {
-        if !self.fits(system) {
-            // Not prepared for this system: prepare now (allocates, once) rather than fail.
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        match self.chosen_strategy() {
-            Some(Strategy::Stencil) => self.step_stencil(system, dt),
-            Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
-            _ => self.step_per_particle(system, dt),
-        }
-    }
-
-    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
-        if !self.fits(system) {
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        if let Some((runner, frames)) = &mut self.stencil {
-            let frame = self.model.frame();
-            let method = SuperposedRows { model: &self.model, frames, train_dt: frame.dt, training_mass: frame.mass };
-            let isa = if self.plain { Isa::Plain } else { Isa::detect() };
-            return runner.steps_within(isa, &method, system, dt, n, bounds);
-        }
-        super::steps_one_by_one(self, system, dt, n, bounds)
+        std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
     }
 }
 
@@ -378,7 +304,7 @@ pub fn superposed_increment<M: SpringModel>(system: &System, model: &M, dt: f64,
 /// The superposed assembly as a [`RowMethod`] of the grid stencil: two terms per spring,
 /// [`lk::superposed_term`] (the same from both ends but for the sign of `u`), and the update
 /// of [`superposed_update`].
-struct SuperposedRows<'a, M> {
+pub struct SuperposedRows<'a, M> {
     model: &'a M,
     /// The frame of each stencil direction.
     frames: &'a [ClassFrame],

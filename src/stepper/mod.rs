@@ -11,11 +11,19 @@
 //! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
 //!
-//! How the fast steppers run a step is their [`Strategy`]: on a grid cloth all three use the
-//! row stencil of [`grid_stencil`] (no index lists, every loop vectorised); elsewhere the
-//! per-spring or per-particle kernels of [`kernels`] and [`learnt_kernels`]. Every strategy
-//! gives the bits of the stepper's simple twin, on any number of threads.
+//! The three fast steppers are one engine, [`FastStepper`] (`engine.rs`), over their methods
+//! ([`StepMethod`]: each method's terms and update). How they run a step is their
+//! [`Strategy`]: on a grid cloth all three use the row stencil of [`grid_stencil`] (no index
+//! lists, every loop vectorised); elsewhere the per-spring or per-particle kernels of
+//! [`kernels`] and [`learnt_kernels`]. Every strategy gives the bits of the stepper's simple
+//! twin, on any number of threads.
+//!
+//! [`Stepper`] holds only what stepping needs. What a stepper reports about its steps (its
+//! strategy, its stages' times) is the separate [`Profiled`] trait of [`diagnostics`],
+//! reached from a `dyn Stepper` through [`Stepper::as_profiled`].
 
+pub mod diagnostics;
+mod engine;
 mod explicit_euler;
 pub mod grid_stencil;
 pub mod kernels;
@@ -32,11 +40,14 @@ mod semi_implicit_euler;
 mod spring_rows_avx512;
 mod state_bounds;
 
+pub use diagnostics::{Profiled, StageTimes, StepDiagnostics};
+pub use engine::{FastStepper, StepMethod, Strategy};
 pub use explicit_euler::ExplicitEuler;
-pub use grid_stencil::StageTimes;
-pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
-pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
-pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
+pub use learnt_averaged::{averaged_increment, AveragedMethod, LearntAveraged, SimpleLearntAveraged};
+pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed, SuperposedMethod};
+pub use semi_implicit_euler::{
+    SemiImplicitEuler, SemiImplicitMethod, SimpleSemiImplicitEuler, AUTO_PER_SPRING_MAX_BYTES,
+};
 pub use state_bounds::StateBounds;
 
 use crate::error::{Error, Result};
@@ -74,29 +85,11 @@ pub trait Stepper: Send {
         steps_one_by_one(self, system, dt, n, bounds)
     }
 
-    /// How `prepare` chose to run the step, for steppers that choose ([`Strategy`]); `None`
-    /// for the others and before `prepare`.
-    fn strategy(&self) -> Option<Strategy> {
+    /// This stepper's diagnostics ([`Profiled`]: its strategy and its stages' times), for
+    /// steppers that report them; `None` (the default) for the others. A capability hook, not
+    /// part of stepping: see [`diagnostics`].
+    fn as_profiled(&mut self) -> Option<&mut dyn Profiled> {
         None
-    }
-
-    /// Turns on (from zero) or off the timing of each stage of the steps, for steppers whose
-    /// step runs in stages (the grid stencil, [`Strategy::Stencil`]); returns whether this one
-    /// does. A later `prepare` turns it off.
-    fn time_stages(&mut self, _on: bool) -> bool {
-        false
-    }
-
-    /// The stage times since [`Stepper::time_stages`] turned timing on; `None` where the
-    /// step has no stages.
-    fn stage_times(&self) -> Option<StageTimes> {
-        None
-    }
-
-    /// [`Stepper::stage_times`] block by block, one per thread that steps a block; empty where
-    /// the step has no stages.
-    fn block_stage_times(&self) -> Vec<StageTimes> {
-        Vec::new()
     }
 }
 

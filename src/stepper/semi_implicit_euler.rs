@@ -10,7 +10,8 @@
 //!
 //! * [`SimpleSemiImplicitEuler`]: the plain reference. Spring forces gathered per particle
 //!   over the adjacency by [`System::spring_forces_into`], then a serial kick and drift.
-//! * [`SemiImplicitEuler`]: the fast stepper every command uses. It runs on the current rayon
+//! * [`SemiImplicitEuler`]: the fast stepper every command uses, the engine of
+//!   [`super::engine`] over [`SemiImplicitMethod`]. It runs on the current rayon
 //!   pool and picks one of three exact methods: [`Strategy::Stencil`] (see
 //!   [`super::grid_stencil`]) runs a grid cloth as a row stencil with no index lists; on other
 //!   systems (see [`super::kernels`]) [`Strategy::PerSpring`] computes each spring once into a
@@ -24,10 +25,11 @@
 //! `tests/perf_equivalence.rs` checks both claims.
 //!
 
-use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow, StencilRunner};
-use super::kernels::{self, Isa, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
-use super::{StageTimes, StateBounds, Stepper};
-use crate::error::{Error, Result};
+use super::engine::{FastStepper, StepMethod, Strategy};
+use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};
+use super::kernels::{self, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::Stepper;
+use crate::error::Result;
 use crate::system::System;
 use glam::DVec3;
 
@@ -64,87 +66,87 @@ impl Stepper for SimpleSemiImplicitEuler {
     }
 }
 
-/// How [`SemiImplicitEuler`] gets the spring forces. All give the same bits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Strategy {
-    /// [`Strategy::Stencil`] where it applies, else [`Strategy::PerSpring`] while the
-    /// per-spring force buffer is at most [`AUTO_PER_SPRING_MAX_BYTES`], else
-    /// [`Strategy::PerParticle`].
-    #[default]
-    Auto,
-    /// A grid cloth as a row stencil ([`GridStencil`]): each spring once per row block, no
-    /// index lists. `prepare` fails on a system that is not such a grid.
-    Stencil,
-    /// Each spring once into a buffer, then a per-particle signed gather with kick and drift.
-    PerSpring,
-    /// Each particle evaluates its own springs (each spring twice), kick and drift fused,
-    /// into a second state buffer that is then swapped in.
-    PerParticle,
-}
-
-impl Strategy {
-    /// The name in benchmark results: `auto`, `stencil`, `per-spring`, `per-particle`.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Strategy::Auto => "auto",
-            Strategy::Stencil => "stencil",
-            Strategy::PerSpring => "per-spring",
-            Strategy::PerParticle => "per-particle",
-        }
-    }
-}
-
 /// Largest per-spring force buffer (24 bytes a spring) for which [`Strategy::Auto`] computes
 /// each spring once: about half of this machine's 2 MiB of L2 cache per core, times the two
 /// cores.
 pub const AUTO_PER_SPRING_MAX_BYTES: usize = 4 << 20;
 
-/// The fast semi-implicit Euler. Owns its layout and scratch buffers; `step` does not
-/// allocate.
+/// The fast semi-implicit Euler: the [`FastStepper`] engine over [`SemiImplicitMethod`].
+/// Owns its layout and scratch buffers; `step` does not allocate.
 ///
 /// `prepare` reads the springs' parameters and topology into its [`StepLayout`]: call it again
 /// (as [`crate::Simulation::new`] does) after changing them. Particle masses, pins and
 /// external forces are read at every step.
-#[derive(Debug, Default, Clone)]
-pub struct SemiImplicitEuler {
-    strategy: Strategy,
-    force_plain: bool,
-    chosen: Option<Strategy>,
-    layout: StepLayout,
-    spring_force: SpringForces,
-    next_position: Vec<DVec3>,
-    next_velocity: Vec<DVec3>,
-    stencil: Option<(StencilRunner, SpringForceRows)>,
-}
+pub type SemiImplicitEuler = FastStepper<SemiImplicitMethod>;
 
-impl SemiImplicitEuler {
+impl FastStepper<SemiImplicitMethod> {
     /// A stepper with a fixed strategy (benchmarks and tests).
     #[must_use]
     pub fn with_strategy(strategy: Strategy) -> Self {
-        SemiImplicitEuler { strategy, ..Default::default() }
+        FastStepper::with_method(SemiImplicitMethod, strategy)
+    }
+}
+
+/// The reference semi-implicit Euler as a [`StepMethod`]: spring forces, then the kick and
+/// drift of [`kernels::kick_drift`].
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SemiImplicitMethod;
+
+/// The scratch of the reference's per-spring and per-particle forms.
+#[derive(Debug, Clone, Default)]
+pub struct ForceScratch {
+    /// Per-spring forces ([`Strategy::PerSpring`]).
+    spring_force: SpringForces,
+    /// The next state ([`Strategy::PerParticle`]).
+    next_position: Vec<DVec3>,
+    next_velocity: Vec<DVec3>,
+}
+
+impl StepMethod for SemiImplicitMethod {
+    const NAME: &'static str = "msm-semi-implicit";
+    /// [`AUTO_PER_SPRING_MAX_BYTES`] of forces: `24 s ≤ B` exactly when `s ≤ ⌊B / 24⌋`.
+    const PER_SPRING_MAX_SPRINGS: usize = AUTO_PER_SPRING_MAX_BYTES / std::mem::size_of::<DVec3>();
+
+    type Rows<'a> = &'a SpringForceRows;
+    type Stencil = SpringForceRows;
+    type Scratch = ForceScratch;
+
+    fn check_dt(&self, dt: f64) -> Result<()> {
+        super::check_dt(dt)
     }
 
-    /// Runs the plain scalar kernels instead of the vector ones (tests; the same bits).
-    /// Takes effect at the next `prepare`.
-    #[must_use]
-    pub fn plain_kernels(mut self) -> Self {
-        self.force_plain = true;
-        self
+    fn stencil(&self, _system: &System, grid: &GridStencil) -> SpringForceRows {
+        SpringForceRows { classes: grid.classes() }
     }
 
-    /// The strategy `prepare` settled on (`None` before the first `prepare`).
-    #[must_use]
-    pub fn chosen_strategy(&self) -> Option<Strategy> {
-        self.chosen
+    fn rows<'a>(&'a self, stencil: &'a SpringForceRows) -> &'a SpringForceRows {
+        stencil
     }
 
-    fn step_per_spring(&mut self, system: &mut System, dt: f64) {
-        let layout = &self.layout;
+    fn prepare_scratch(&self, system: &System, _layout: &StepLayout, chosen: Strategy, scratch: &mut ForceScratch) {
+        let (n, m) = match chosen {
+            Strategy::PerSpring => (0, system.springs.len()),
+            _ => (system.len(), 0),
+        };
+        scratch.spring_force.resize(m);
+        scratch.next_position.clear();
+        scratch.next_position.resize(n, DVec3::ZERO);
+        scratch.next_velocity.clear();
+        scratch.next_velocity.resize(n, DVec3::ZERO);
+    }
+
+    fn scratch_fits(scratch: &ForceScratch, system: &System, chosen: Strategy) -> bool {
+        match chosen {
+            Strategy::PerSpring => scratch.spring_force.len() == system.springs.len(),
+            _ => scratch.next_position.len() == system.len() && scratch.next_velocity.len() == system.len(),
+        }
+    }
+
+    fn step_per_spring(&self, layout: &StepLayout, scratch: &mut ForceScratch, system: &mut System, dt: f64) {
         {
             let (x, v) = (&system.particles.position, &system.particles.velocity);
             let springs = &system.springs;
-            let f = &mut self.spring_force;
+            let f = &mut scratch.spring_force;
             kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
                 kernels::spring_pass(layout.isa, first, fx, fy, fz, springs, &layout.classes, x, v);
             });
@@ -153,7 +155,7 @@ impl SemiImplicitEuler {
         let adj = &system.adjacency;
         let ps = &mut system.particles;
         let (mass, inv_mass, ext) = (&ps.mass, &ps.inv_mass, &ps.external_force);
-        let force = &self.spring_force;
+        let force = &scratch.spring_force;
         kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
@@ -167,19 +169,13 @@ impl SemiImplicitEuler {
         });
     }
 
-    fn step_stencil(&mut self, system: &mut System, dt: f64) {
-        let isa = self.layout.isa;
-        let (runner, method) = self.stencil.as_mut().expect("prepared for a stencil");
-        runner.step(isa, &*method, system, dt);
-    }
-
-    fn step_per_particle(&mut self, system: &mut System, dt: f64) {
-        let layout = &self.layout;
+    fn step_per_particle(&self, layout: &StepLayout, scratch: &mut ForceScratch, system: &mut System, dt: f64) {
         let gravity = system.gravity;
         let adj = &system.adjacency;
         let ps = &system.particles;
         let (x, v) = (&ps.position, &ps.velocity);
-        kernels::for_each_chunk2(&mut self.next_position, &mut self.next_velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        let (next_x, next_v) = (&mut scratch.next_position, &mut scratch.next_velocity);
+        kernels::for_each_chunk2(next_x, next_v, PARTICLE_CHUNK, |first, xs, vs| {
             for k in 0..xs.len() {
                 let p = first + k;
                 let (xp, vp) = (x[p], v[p]);
@@ -193,119 +189,8 @@ impl SemiImplicitEuler {
                 (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
             }
         });
-        std::mem::swap(&mut system.particles.position, &mut self.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut self.next_velocity);
-    }
-}
-
-impl Stepper for SemiImplicitEuler {
-    fn name(&self) -> &'static str {
-        "msm-semi-implicit"
-    }
-
-    fn strategy(&self) -> Option<Strategy> {
-        self.chosen_strategy()
-    }
-
-    fn time_stages(&mut self, on: bool) -> bool {
-        self.stencil.as_mut().map(|(runner, _)| runner).map(|runner| runner.time_stages(on)).is_some()
-    }
-
-    fn stage_times(&self) -> Option<StageTimes> {
-        self.stencil.as_ref().map(|(runner, _)| runner).map(StencilRunner::stage_times)
-    }
-
-    fn block_stage_times(&self) -> Vec<StageTimes> {
-        self.stencil.as_ref().map(|(runner, _)| runner.block_stage_times()).unwrap_or_default()
-    }
-
-    fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        super::check_dt(dt)?;
-        self.prepare_layout(system)
-    }
-
-    fn step(&mut self, system: &mut System, dt: f64) {
-        if !self.fits(system) {
-            // Not prepared for this system: prepare now (allocates, once) rather than fail.
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        match self.chosen {
-            Some(Strategy::Stencil) => self.step_stencil(system, dt),
-            Some(Strategy::PerSpring) => self.step_per_spring(system, dt),
-            _ => self.step_per_particle(system, dt),
-        }
-    }
-
-    fn steps_within(&mut self, system: &mut System, dt: f64, n: usize, bounds: Option<&StateBounds>) -> Option<usize> {
-        if !self.fits(system) {
-            self.prepare_layout(system).expect("the system's springs fit the fast layout");
-        }
-        if let (Some(Strategy::Stencil), Some((runner, method))) = (self.chosen, self.stencil.as_mut()) {
-            return runner.steps_within(self.layout.isa, &*method, system, dt, n, bounds);
-        }
-        super::steps_one_by_one(self, system, dt, n, bounds)
-    }
-}
-
-impl SemiImplicitEuler {
-    /// True if the layout and buffers were built for a system of this shape.
-    fn fits(&self, system: &System) -> bool {
-        let buffers = match self.chosen {
-            Some(Strategy::Stencil) => return self.stencil.as_ref().is_some_and(|(r, _)| r.fits(system)),
-            Some(Strategy::PerSpring) => self.spring_force.len() == system.springs.len(),
-            Some(_) => self.next_position.len() == system.len() && self.next_velocity.len() == system.len(),
-            None => false,
-        };
-        buffers
-            && self.layout.neighbours.len() == system.adjacency.spring.len()
-            && self.layout.classes.of_spring.len() == system.springs.len()
-    }
-
-    fn prepare_layout(&mut self, system: &System) -> Result<()> {
-        self.stencil = None;
-        if matches!(self.strategy, Strategy::Auto | Strategy::Stencil) {
-            match GridStencil::detect(system) {
-                Ok(stencil) => return self.prepare_stencil(system, stencil),
-                Err(why) if self.strategy == Strategy::Stencil => {
-                    return Err(Error::invalid("strategy", "stencil", why));
-                }
-                Err(_) => {}
-            }
-        }
-        self.layout = StepLayout::build(system)?;
-        if self.force_plain {
-            self.layout.isa = Isa::Plain;
-        }
-        let chosen = match self.strategy {
-            Strategy::Auto if system.springs.len() * std::mem::size_of::<DVec3>() <= AUTO_PER_SPRING_MAX_BYTES => {
-                Strategy::PerSpring
-            }
-            Strategy::Auto => Strategy::PerParticle,
-            s => s,
-        };
-        self.chosen = Some(chosen);
-        let (n, m) = match chosen {
-            Strategy::PerSpring => (0, system.springs.len()),
-            _ => (system.len(), 0),
-        };
-        self.spring_force.resize(m);
-        self.next_position.clear();
-        self.next_position.resize(n, DVec3::ZERO);
-        self.next_velocity.clear();
-        self.next_velocity.resize(n, DVec3::ZERO);
-        Ok(())
-    }
-
-    fn prepare_stencil(&mut self, system: &System, stencil: GridStencil) -> Result<()> {
-        self.layout =
-            StepLayout { isa: if self.force_plain { Isa::Plain } else { Isa::detect() }, ..Default::default() };
-        let method = SpringForceRows { classes: stencil.classes() };
-        self.stencil = Some((StencilRunner::new::<SpringForceRows>(system, stencil), method));
-        self.chosen = Some(Strategy::Stencil);
-        self.spring_force.resize(0);
-        self.next_position = Vec::new();
-        self.next_velocity = Vec::new();
-        Ok(())
+        std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
+        std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
     }
 }
 
@@ -427,6 +312,7 @@ fn next_particle(g: DVec3, dt: f64, x: DVec3, v: DVec3, f: DVec3, m: f64, inv: f
 mod tests {
     use super::*;
     use crate::scene;
+    use crate::stepper::kernels::Isa;
 
     /// Blocks stepped whole, and pairs of steps (temporal blocking), give the bits of blocks
     /// stepped row by row, one step at a time.

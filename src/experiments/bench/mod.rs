@@ -24,6 +24,13 @@
 //!   which is how Warp's `benchmark_cloth.py` reports its time);
 //! * `spring_updates_per_s = springs / (ms_per_step / 1000)`.
 //!
+//! Stage times (`--stages`) come from the steppers that report them
+//! ([`crate::stepper::Profiled`], reached through [`Stepper::as_profiled`]), as
+//! [`StageTimes`] scaled to ms per step.
+//!
+//! `machine.rs` describes the machine a benchmark runs on ([`Machine`]); `bounds.rs` measures
+//! what bounds a step there ([`Bounds`]: memory, divider, caches).
+//!
 //! Tests never assert on times: timings depend on the machine and its load.
 
 use crate::error::{Error, Result};
@@ -35,6 +42,12 @@ use crate::stepper::{
 };
 use crate::system::System;
 use std::time::Instant;
+
+mod bounds;
+mod machine;
+
+pub use bounds::{Bounds, CacheBandwidth};
+pub use machine::Machine;
 
 /// The scenes of the full benchmark, smallest first.
 pub const DEFAULT_SCENES: [&str; 6] =
@@ -151,7 +164,8 @@ pub struct Timing {
     /// Default false.
     pub guarded: bool,
     /// Whether, after the samples, one more sample's worth of frames runs with each stage of
-    /// the step timed ([`Stepper::time_stages`]), for [`CaseResult::stage_ms_per_step`].
+    /// the step timed ([`crate::stepper::Profiled::time_stages`], for steppers that report
+    /// their stages), for [`CaseResult::stage_ms_per_step`].
     /// Default false.
     pub stages: bool,
     /// Rounds over all the cases ([`run_cases`]); each case's result merges the samples of
@@ -186,66 +200,6 @@ impl Timing {
             }
         }
         Ok(())
-    }
-}
-
-/// The machine a benchmark runs on, so that results from several machines can be told apart.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
-pub struct Machine {
-    /// The CPU's model name (`model name` in Linux's `/proc/cpuinfo`), or `unknown`.
-    pub cpu: String,
-    /// Logical CPUs this process may run on ([`std::thread::available_parallelism`]).
-    pub logical_cpus: usize,
-    /// The widest kernels the steppers run here: `avx512f`, `avx2` or `plain`.
-    pub kernels: &'static str,
-    /// regcloth's version.
-    pub version: &'static str,
-}
-
-impl Machine {
-    /// This machine.
-    #[must_use]
-    pub fn detect() -> Self {
-        let cpu = std::fs::read_to_string("/proc/cpuinfo")
-            .ok()
-            .and_then(|text| Self::model_name(&text))
-            .unwrap_or_else(|| "unknown".to_owned());
-        let logical_cpus = std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
-        Machine { cpu, logical_cpus, kernels: Self::kernels(), version: env!("CARGO_PKG_VERSION") }
-    }
-
-    /// The first `model name` of a `/proc/cpuinfo` text, its spaces collapsed.
-    #[must_use]
-    pub fn model_name(cpuinfo: &str) -> Option<String> {
-        let line = cpuinfo.lines().find(|l| l.starts_with("model name"))?;
-        let (_, name) = line.split_once(':')?;
-        let name = name.split_whitespace().collect::<Vec<_>>().join(" ");
-        (!name.is_empty()).then_some(name)
-    }
-
-    /// The widest kernels the steppers pick on this CPU (as `Isa::detect` and the stencil's
-    /// AVX-512F stages do).
-    fn kernels() -> &'static str {
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx2") {
-                return "avx512f";
-            }
-            if std::arch::is_x86_feature_detected!("avx2") {
-                return "avx2";
-            }
-        }
-        "plain"
-    }
-}
-
-impl std::fmt::Display for Machine {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}, {} logical CPUs, {} kernels, regcloth {}",
-            self.cpu, self.logical_cpus, self.kernels, self.version
-        )
     }
 }
 
@@ -306,88 +260,23 @@ pub struct CaseResult {
     /// when not asked for, or for a stepper whose step has no stages); over several rounds,
     /// each stage's median over the rounds.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub stage_ms_per_step: Option<StageMs>,
+    pub stage_ms_per_step: Option<StageTimes>,
     /// [`CaseResult::stage_ms_per_step`] block by block, one per thread that steps a block
     /// (empty when not asked for); over several rounds, each block's stages' medians.
     #[serde(skip_serializing_if = "Vec::is_empty")]
-    pub block_stage_ms_per_step: Vec<StageMs>,
+    pub block_stage_ms_per_step: Vec<StageTimes>,
 }
 
-/// CPU time per step in each stage of a stencil step ([`StageTimes`] over the steps, summed
-/// over the threads), ms.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct StageMs {
-    /// Loading the rows (with the averaged assembly's external step).
-    pub load: f64,
-    /// The spring terms.
-    pub springs: f64,
-    /// The per-particle sums.
-    pub gather: f64,
-    /// The rows' updates.
-    pub update: f64,
-    /// The divergence bounds' checks (with `guarded`).
-    pub check: f64,
-    /// The threads' waits for each other between steps, at the barrier or for a neighbouring
-    /// block's border rows (zero on one thread).
-    pub wait: f64,
-}
-
-impl StageMs {
-    fn per_step(t: StageTimes, steps: usize) -> Self {
-        let ms = |s: f64| s * 1e3 / steps.max(1) as f64;
-        StageMs {
-            load: ms(t.load),
-            springs: ms(t.springs),
-            gather: ms(t.gather),
-            update: ms(t.update),
-            check: ms(t.check),
-            wait: ms(t.wait),
-        }
-    }
-
-    /// The stages' names, in the order of [`StageMs::values`].
-    pub const NAMES: [&'static str; 6] = ["load", "springs", "gather", "update", "check", "wait"];
-
-    /// The stages' times, in the order of [`StageMs::NAMES`].
-    #[must_use]
-    pub fn values(&self) -> [f64; 6] {
-        [self.load, self.springs, self.gather, self.update, self.check, self.wait]
-    }
-
-    /// Each stage's median over `rounds` (not empty).
-    fn median_of(rounds: &[StageMs]) -> StageMs {
-        let stage = |pick: fn(&StageMs) -> f64| median(&rounds.iter().map(pick).collect::<Vec<_>>());
-        StageMs {
-            load: stage(|s| s.load),
-            springs: stage(|s| s.springs),
-            gather: stage(|s| s.gather),
-            update: stage(|s| s.update),
-            check: stage(|s| s.check),
-            wait: stage(|s| s.wait),
-        }
-    }
-
-    /// The sum of the stages and the waits, ms.
-    #[must_use]
-    pub fn total(&self) -> f64 {
-        self.load + self.springs + self.gather + self.update + self.check + self.wait
-    }
-
-    /// Each stage's time over `reference`'s same stage, as a fraction of `reference`'s whole
-    /// step (the stages' sum): where a method's extra time goes, against the reference step of
-    /// the same scene and threads. The fractions add up to `self.total() / reference.total() − 1`.
-    #[must_use]
-    pub fn excess_over(&self, reference: &StageMs) -> StageMs {
-        let whole = reference.total().max(f64::MIN_POSITIVE);
-        let over = |mine: f64, theirs: f64| (mine - theirs) / whole;
-        StageMs {
-            load: over(self.load, reference.load),
-            springs: over(self.springs, reference.springs),
-            gather: over(self.gather, reference.gather),
-            update: over(self.update, reference.update),
-            check: over(self.check, reference.check),
-            wait: over(self.wait, reference.wait),
-        }
+/// Each stage's median over `rounds` (not empty).
+fn median_stages(rounds: &[StageTimes]) -> StageTimes {
+    let stage = |pick: fn(&StageTimes) -> f64| median(&rounds.iter().map(pick).collect::<Vec<_>>());
+    StageTimes {
+        load: stage(|s| s.load),
+        springs: stage(|s| s.springs),
+        gather: stage(|s| s.gather),
+        update: stage(|s| s.update),
+        check: stage(|s| s.check),
+        wait: stage(|s| s.wait),
     }
 }
 
@@ -432,10 +321,10 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
     let mut stepper = case.method.stepper(&spec, &system)?;
     let pool = thread_pool(case.threads)?;
     let dt = spec.dt;
-    type Timed = (Vec<f64>, usize, Option<&'static str>, Option<StageMs>, Vec<StageMs>);
+    type Timed = (Vec<f64>, usize, Option<&'static str>, Option<StageTimes>, Vec<StageTimes>);
     let (samples, steps_per_sample, strategy, stages, block_stages) = pool.install(|| -> Result<Timed> {
         stepper.prepare(&system, dt)?;
-        let strategy = stepper.strategy().map(|s| s.name());
+        let strategy = stepper.as_profiled().and_then(|p| p.diagnostics().strategy).map(|s| s.name());
         // Whole frames of `substeps` steps, as a user (and Warp's benchmark) runs them: a
         // threaded stepper keeps its threads for a frame ([`Stepper::steps`]).
         let substeps = spec.substeps.max(1);
@@ -465,14 +354,15 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
             samples.push(t.elapsed().as_secs_f64() * 1e3 / steps_per_sample as f64);
         }
         let (mut stages, mut block_stages) = (None, Vec::new());
-        if timing.stages && stepper.time_stages(true) {
+        if timing.stages && stepper.as_profiled().is_some_and(|p| p.time_stages(true)) {
             for _ in 0..frames_per_sample {
                 frame(&mut stepper, &mut system);
             }
-            stages = stepper.stage_times().map(|t| StageMs::per_step(t, steps_per_sample));
-            block_stages =
-                stepper.block_stage_times().into_iter().map(|t| StageMs::per_step(t, steps_per_sample)).collect();
-            stepper.time_stages(false);
+            let profiled = stepper.as_profiled().expect("a stepper that timed its stages");
+            let diagnostics = profiled.diagnostics();
+            stages = diagnostics.stages.map(|t| t.per_step_ms(steps_per_sample));
+            block_stages = diagnostics.blocks.iter().map(|t| t.per_step_ms(steps_per_sample)).collect();
+            profiled.time_stages(false);
         }
         Ok((samples, steps_per_sample, strategy, stages, block_stages))
     })?;
@@ -520,11 +410,11 @@ impl CaseResult {
         let samples: Vec<f64> = rounds.iter().flat_map(|r| r.sample_ms_per_step.iter().copied()).collect();
         let ms = median(&samples);
         let stage_ms_per_step =
-            rounds.iter().map(|r| r.stage_ms_per_step).collect::<Option<Vec<_>>>().map(|v| StageMs::median_of(&v));
+            rounds.iter().map(|r| r.stage_ms_per_step).collect::<Option<Vec<_>>>().map(|v| median_stages(&v));
         let blocks = first.block_stage_ms_per_step.len();
         let block_stage_ms_per_step = if rounds.iter().all(|r| r.block_stage_ms_per_step.len() == blocks) {
             let of_block = |b: usize| rounds.iter().map(|r| r.block_stage_ms_per_step[b]).collect::<Vec<_>>();
-            (0..blocks).map(|b| StageMs::median_of(&of_block(b))).collect()
+            (0..blocks).map(|b| median_stages(&of_block(b))).collect()
         } else {
             Vec::new()
         };
@@ -592,282 +482,9 @@ pub fn cases(scenes: &[String], methods: &[Method], threads: &[usize]) -> Vec<Ca
     out
 }
 
-/// What bounds a step, measured on `threads` threads at once (see [`Bounds::measure`]).
-///
-/// On one thread these are the ceilings of one core; on several, every thread runs the same
-/// measurement at the same time (each repeat starts together, and a repeat lasts as long as
-/// its slowest thread), so that the ratio of the two is what the machine itself gives a second
-/// core, stage kind by stage kind: the divider (the spring stage), the caches (the load, the
-/// gather and the update of the blocks that fit in them) and the memory (the state of the
-/// grids that do not).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Bounds {
-    /// Threads measuring at once.
-    pub threads: usize,
-    /// Bytes read plus written per second by all the threads together, each copying its share
-    /// of [`Bounds::COPY_BYTES`] (a STREAM-like "copy").
-    pub memory_copy_bytes_per_s: f64,
-    /// Seconds per spring of the divider on each thread (one square root and one division).
-    pub sqrt_div_seconds: f64,
-    /// The caches' read and write bandwidth on each thread, per buffer size.
-    pub cache: Vec<CacheBandwidth>,
-}
-
-/// One buffer of [`Bounds::cache`].
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CacheBandwidth {
-    /// Size of each thread's buffer, bytes.
-    pub buffer_bytes: usize,
-    /// Bytes read per second by each thread.
-    pub read_bytes_per_s: f64,
-    /// Bytes written per second by each thread.
-    pub write_bytes_per_s: f64,
-}
-
-impl Bounds {
-    /// Size of each of the memory copy's two buffers, bytes, split between the threads.
-    pub const COPY_BYTES: usize = 256 << 20;
-
-    /// Measures the bounds on `threads` threads at once (one: the current thread), with the
-    /// caches' buffers of `cache_bytes` each. Each bound is the best of many short repeats (60
-    /// of the divider's, 10 of each cache's, 5 copies), so that a moment the host leaves the
-    /// threads alone counts, not the moments it does not.
-    #[must_use]
-    pub fn measure(threads: usize, cache_bytes: &[usize]) -> Self {
-        let threads = threads.max(1);
-        let [copy] = slowest_of_best(threads, 5, || {
-            let n = (Self::COPY_BYTES / threads / 8).max(1);
-            let src: Vec<f64> = (0..n).map(|i| i as f64).collect();
-            let mut dst = vec![0.0f64; n];
-            move || [copy_seconds(&src, &mut dst)]
-        });
-        let copied = 2 * (Self::COPY_BYTES / threads / 8).max(1) * 8 * threads;
-        let [sqrt_div] = divider(threads, 60);
-        let cache = cache_bytes.iter().map(|&bytes| caches(threads, bytes, 10)).collect();
-        Bounds { threads, memory_copy_bytes_per_s: copied as f64 / copy, sqrt_div_seconds: sqrt_div, cache }
-    }
-
-    /// How many times one thread's throughput these threads reach together, per bound:
-    /// `(memory copy, divider, [(cache read, cache write)])`, against `one`'s.
-    #[must_use]
-    pub fn scaling_over(&self, one: &Bounds) -> (f64, f64, Vec<(f64, f64)>) {
-        let t = self.threads as f64;
-        let caches = self
-            .cache
-            .iter()
-            .zip(&one.cache)
-            .map(|(c, o)| (t * c.read_bytes_per_s / o.read_bytes_per_s, t * c.write_bytes_per_s / o.write_bytes_per_s))
-            .collect();
-        (
-            self.memory_copy_bytes_per_s / one.memory_copy_bytes_per_s,
-            t * one.sqrt_div_seconds / self.sqrt_div_seconds,
-            caches,
-        )
-    }
-}
-
-/// Runs `repeats` timed passes on each of `threads` threads at once (each thread's kernel made
-/// by `make`, on its own buffers; a barrier starts every repeat together) and returns, per
-/// timed quantity, the best over the repeats of the slowest thread's seconds. One thread runs
-/// on the caller's.
-fn slowest_of_best<const N: usize, K: FnMut() -> [f64; N]>(
-    threads: usize,
-    repeats: usize,
-    make: impl Fn() -> K + Sync,
-) -> [f64; N] {
-    let repeats = repeats.max(1);
-    let per_thread: Vec<Vec<[f64; N]>> = if threads <= 1 {
-        let mut kernel = make();
-        vec![(0..repeats).map(|_| kernel()).collect()]
-    } else {
-        let barrier = std::sync::Barrier::new(threads);
-        std::thread::scope(|s| {
-            let handles: Vec<_> = (0..threads)
-                .map(|_| {
-                    s.spawn(|| {
-                        let mut kernel = make();
-                        (0..repeats)
-                            .map(|_| {
-                                barrier.wait();
-                                kernel()
-                            })
-                            .collect::<Vec<_>>()
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().expect("a bound's thread panicked")).collect()
-        })
-    };
-    std::array::from_fn(|q| {
-        (0..repeats).map(|r| per_thread.iter().map(|t| t[r][q]).fold(0.0, f64::max)).fold(f64::INFINITY, f64::min)
-    })
-}
-
-/// Seconds to copy `src` into `dst` once.
-fn copy_seconds(src: &[f64], dst: &mut [f64]) -> f64 {
-    let t = Instant::now();
-    dst.copy_from_slice(src);
-    std::hint::black_box(&mut *dst);
-    t.elapsed().as_secs_f64()
-}
-
-/// Bandwidth of the caches on `threads` threads at once, each on a buffer of its own of
-/// `bytes`: bytes per second read (a sum over the buffer) and written (the buffer filled), best
-/// of `repeats` passes of about 64 MiB each, with the widest vectors the stencil's stages use
-/// (AVX-512F where the CPU has it). A buffer the size of a stencil's spring ring (tens to
-/// hundreds of KiB) measures what its spring stage's stores and its gather's loads can reach.
-fn caches(threads: usize, bytes: usize, repeats: usize) -> CacheBandwidth {
-    let n = (bytes / 8).next_multiple_of(CACHE_LANES).max(CACHE_LANES);
-    let passes = ((64 << 20) / (n * 8)).max(1);
-    let [read, write] = slowest_of_best(threads, repeats, || {
-        let mut buf: Vec<f64> = (0..n).map(|i| i as f64).collect();
-        move || {
-            let (read, write) = cache_passes_dispatch(&mut buf, passes);
-            [read, write]
-        }
-    });
-    let moved = (passes * n * 8) as f64;
-    CacheBandwidth { buffer_bytes: n * 8, read_bytes_per_s: moved / read, write_bytes_per_s: moved / write }
-}
-
-/// The divider bound of a spring on `threads` threads at once: seconds per `1/√x` evaluated
-/// as one square root and one division (what [`crate::forces::spring_force`] does per spring,
-/// and what the divider serialises), best of `repeats` passes over 8192 values. Every other
-/// operation of a spring can overlap with these; they cannot overlap with each other.
-fn divider(threads: usize, repeats: usize) -> [f64; 1] {
-    slowest_of_best(threads, repeats, || {
-        let x: Vec<f64> = (0..SQRT_DIV_VALUES).map(|i| 1.0 + i as f64 * 1e-3).collect();
-        let mut out = vec![0.0f64; SQRT_DIV_VALUES];
-        move || [sqrt_div_pass(&x, &mut out)]
-    })
-}
-/// Independent partial sums of [`caches`]'s read pass, so that the loads, not the
-/// additions' latency, bound it.
-const CACHE_LANES: usize = 32;
-
-/// [`cache_passes`] in the AVX-512F build where the CPU has it, as the stencil's stages run.
-fn cache_passes_dispatch(buf: &mut [f64], passes: usize) -> (f64, f64) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        #[target_feature(enable = "avx2,avx512f")]
-        unsafe fn wide(buf: &mut [f64], passes: usize) -> (f64, f64) {
-            cache_passes(buf, passes)
-        }
-        // SAFETY: the CPU has AVX-512F (checked above) and AVX2 (which AVX-512F implies here).
-        return unsafe { wide(buf, passes) };
-    }
-    cache_passes(buf, passes)
-}
-
-/// Seconds to read `buf` `passes` times, and to write it as often.
-#[inline(always)]
-fn cache_passes(buf: &mut [f64], passes: usize) -> (f64, f64) {
-    let t = Instant::now();
-    let mut acc = [0.0f64; CACHE_LANES];
-    for _ in 0..passes {
-        for chunk in std::hint::black_box(&*buf).chunks_exact(CACHE_LANES) {
-            for (a, x) in acc.iter_mut().zip(chunk) {
-                *a += x;
-            }
-        }
-    }
-    std::hint::black_box(acc);
-    let read = t.elapsed().as_secs_f64();
-    let t = Instant::now();
-    for pass in 0..passes {
-        buf.fill(std::hint::black_box(pass as f64));
-        std::hint::black_box(&mut *buf);
-    }
-    (read, t.elapsed().as_secs_f64())
-}
-
-/// Values of each pass of the divider bound.
-const SQRT_DIV_VALUES: usize = 8192;
-
-/// Seconds per value of 64 passes of `1/√x` over `x` into `out`.
-fn sqrt_div_pass(x: &[f64], out: &mut [f64]) -> f64 {
-    let t = Instant::now();
-    for _ in 0..64 {
-        for (o, &v) in out.iter_mut().zip(std::hint::black_box(x)) {
-            *o = 1.0 / v.sqrt();
-        }
-        std::hint::black_box(&mut *out);
-    }
-    t.elapsed().as_secs_f64() / (64 * x.len()) as f64
-}
-
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn the_cpu_model_is_the_first_model_name_of_cpuinfo() {
-        let cpuinfo = "processor\t: 0\nvendor_id\t: GenuineIntel\nmodel name\t: Intel(R)  Xeon(R)   Gold 6338 CPU\n\
-                       processor\t: 1\nmodel name\t: Other\n";
-        assert_eq!(Machine::model_name(cpuinfo).as_deref(), Some("Intel(R) Xeon(R) Gold 6338 CPU"));
-        assert_eq!(Machine::model_name("processor\t: 0\nmodel name\t:   \n"), None);
-        assert_eq!(Machine::model_name("Hardware\t: BCM2835\n"), None);
-        let here = Machine::detect();
-        assert!(here.logical_cpus >= 1 && !here.cpu.is_empty(), "{here}");
-    }
-
-    #[test]
-    fn excess_over_the_reference_is_each_stage_over_its_step() {
-        let reference = StageMs { load: 1.0, springs: 1.0, gather: 1.0, update: 0.5, check: 0.0, wait: 0.5 };
-        let learnt = StageMs { load: 1.0, springs: 2.0, gather: 3.0, update: 0.0, check: 0.0, wait: 0.5 };
-        let x = learnt.excess_over(&reference);
-        assert_eq!(x, StageMs { load: 0.0, springs: 0.25, gather: 0.5, update: -0.125, check: 0.0, wait: 0.0 });
-        assert!((x.total() - (learnt.total() / reference.total() - 1.0)).abs() < 1e-15);
-    }
-
     use super::*;
-
-    #[test]
-    fn bounds_on_several_threads_take_each_repeats_slowest_thread_and_the_best_repeat() {
-        let started = std::sync::atomic::AtomicUsize::new(0);
-        // Thread 0 takes 1, 2, 3, 4 s over its repeats, thread 1 takes 4, 3, 2, 1: the slowest of
-        // each repeat is 4, 3, 3, 4, and the best of those 3.
-        let [best] = slowest_of_best(2, 4, || {
-            let thread = started.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            let mut repeat = 0;
-            move || {
-                repeat += 1;
-                [if thread == 0 { repeat as f64 } else { 5.0 - repeat as f64 }]
-            }
-        });
-        assert_eq!(best, 3.0);
-        let [one] = slowest_of_best(1, 3, || {
-            let mut t = 3.0;
-            move || {
-                t -= 1.0;
-                [t]
-            }
-        });
-        assert_eq!(one, 0.0);
-    }
-
-    #[test]
-    fn bounds_scale_by_the_threads_throughput_over_one_threads() {
-        let one = Bounds::measure(1, &[16 << 10]);
-        let two = Bounds::measure(2, &[16 << 10]);
-        for b in [&one, &two] {
-            assert!(b.memory_copy_bytes_per_s > 0.0 && b.memory_copy_bytes_per_s.is_finite(), "{b:?}");
-            assert!(b.sqrt_div_seconds > 0.0 && b.sqrt_div_seconds.is_finite(), "{b:?}");
-            assert_eq!(b.cache.len(), 1);
-            assert_eq!(b.cache[0].buffer_bytes, 16 << 10);
-        }
-        assert_eq!(two.threads, 2);
-        // Against itself, two threads give twice a thread's throughput by definition, and the
-        // copy, which is already a total, once.
-        let (memory, divider, caches) = two.scaling_over(&two);
-        assert_eq!((memory, divider, caches), (1.0, 2.0, vec![(2.0, 2.0)]));
-        let (_, divider, _) = two.scaling_over(&one);
-        assert!((divider - 2.0 * one.sqrt_div_seconds / two.sqrt_div_seconds).abs() < 1e-12);
-    }
-
-    #[test]
-    fn cache_bandwidth_is_positive_and_finite() {
-        let CacheBandwidth { read_bytes_per_s: read, write_bytes_per_s: write, .. } = caches(1, 32 << 10, 1);
-        assert!(read.is_finite() && read > 0.0 && write.is_finite() && write > 0.0, "{read} {write}");
-    }
 
     #[test]
     fn median_of_odd_and_even_counts() {
@@ -936,9 +553,9 @@ mod tests {
         let (a, b) = (r.block_stage_ms_per_step[0], r.block_stage_ms_per_step[1]);
         let near = |x: f64, y: f64| (x - y).abs() <= 1e-12 * y.abs().max(1e-300);
         for (pick, name) in [
-            (StageMs::total as fn(&StageMs) -> f64, "total"),
-            (|s: &StageMs| s.springs, "springs"),
-            (|s: &StageMs| s.wait, "wait"),
+            (StageTimes::total as fn(&StageTimes) -> f64, "total"),
+            (|s: &StageTimes| s.springs, "springs"),
+            (|s: &StageTimes| s.wait, "wait"),
         ] {
             assert!(near(pick(&a) + pick(&b), pick(&st)), "{name}: {a:?} + {b:?} against {st:?}");
         }
@@ -979,7 +596,7 @@ mod tests {
             finite: true,
             strategy: Some("stencil"),
             guarded: false,
-            stage_ms_per_step: gather_ms.map(|gather| StageMs {
+            stage_ms_per_step: gather_ms.map(|gather| StageTimes {
                 load: 1.0,
                 springs: 2.0,
                 gather,
