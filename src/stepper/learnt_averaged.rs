@@ -163,8 +163,8 @@ impl<M: SpringModel> StepMethod for AveragedMethod<M> {
         }
     }
 
-    /// 1. the external step; 2.-3. each spring's predictions for both its ends once, averaged
-    /// per particle by a gather, applied.
+    /// Stage 1, the external step, then stages 2 and 3: each spring's predictions for both
+    /// its ends once, averaged per particle by a gather, applied.
     fn step_per_spring(&self, layout: &StepLayout, scratch: &mut AveragedScratch, system: &mut System, dt: f64) {
         external_step(system, dt);
         let model = &self.model;
@@ -199,8 +199,8 @@ impl<M: SpringModel> StepMethod for AveragedMethod<M> {
         });
     }
 
-    /// 1. the external step; 2.-3. each particle's predictions of its own springs, averaged,
-    /// applied.
+    /// Stage 1, the external step, then stages 2 and 3: each particle's predictions of its
+    /// own springs, averaged, applied.
     fn step_per_particle(&self, layout: &StepLayout, scratch: &mut AveragedScratch, system: &mut System, dt: f64) {
         external_step(system, dt);
         let model = &self.model;
