@@ -9,7 +9,9 @@
 //! 1. data: [`system`] (particles, springs, adjacency) and [`forces`];
 //! 2. scenes: [`scene`] (built-in scenes and TOML scene files);
 //! 3. steppers: [`stepper`] (integrators and learnt models behind one [`Stepper`] trait),
-//!    run by [`simulation`] with divergence detection;
+//!    run by [`simulation`] with divergence detection; the learnt steppers take any
+//!    [`spring_model::SpringModel`], the model interface that [`stepper`] and [`learning`]
+//!    both build on;
 //! 4. learning: [`learning`] (data sets, regressors, model files);
 //! 5. experiments: [`experiments`] (stiffness measurement, comparisons, the paper's report);
 //! 6. exporters: [`export`] (pictures, animations, meshes, browser viewer) and [`trajectory`].
@@ -30,6 +32,7 @@ pub mod io;
 pub mod learning;
 pub mod scene;
 pub mod simulation;
+pub mod spring_model;
 pub mod stepper;
 pub mod system;
 pub mod trajectory;

@@ -2,7 +2,7 @@
 
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
-use crate::cli::stepper_args::load_model;
+use crate::cli::stepper_args::{learnt_stepper, load_model};
 use regcloth::experiments::compare::{compare_runs, Comparison, Run, RMSE_STEPS};
 use regcloth::stepper::{Assembly, Integrator};
 
@@ -43,7 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = compare_runs(
         &system,
         args.reference.stepper(),
-        args.assembly.stepper(model),
+        learnt_stepper(args.assembly, model),
         spec.dt,
         frames,
         spec.substeps,

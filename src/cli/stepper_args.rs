@@ -1,7 +1,7 @@
 //! The flags that choose a stepper: `--integrator`, or `--model` with `--assembly`.
 
 use anyhow::Context;
-use regcloth::learning::{LinearFit, LinearSpring, TrainingFrame};
+use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame, TrainingInfo};
 use regcloth::stepper::{Assembly, Integrator, Stepper};
 use regcloth::System;
 use std::path::PathBuf;
@@ -21,8 +21,10 @@ pub struct StepperArgs {
     pub assembly: Assembly,
 }
 
-/// A learnt spring from `--model`: a file, or `exact` for `system`'s springs at step `dt`.
-pub fn load_model(spec: &str, system: &System, dt: f64) -> anyhow::Result<LinearSpring> {
+/// A learnt spring from `--model`: a model file of any kind regcloth reads
+/// ([`regcloth::learning::load`]), or `exact` for the analytic linear spring of `system`'s
+/// springs at step `dt`.
+pub fn load_model(spec: &str, system: &System, dt: f64) -> anyhow::Result<Box<dyn SpringModel>> {
     if spec == "exact" {
         let sp = &system.springs;
         anyhow::ensure!(!sp.is_empty(), "--model exact needs a scene with springs");
@@ -31,21 +33,32 @@ pub fn load_model(spec: &str, system: &System, dt: f64) -> anyhow::Result<Linear
             sp.stiffness.iter().all(|&x| x == k) && sp.damping.iter().all(|&x| x == c),
             "--model exact needs springs that all share one stiffness and damping (use --stiffness/--damping)"
         );
-        return Ok(LinearSpring::analytic(k, c, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 }));
+        return Ok(Box::new(LinearSpring::analytic(k, c, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 })));
     }
     let path = PathBuf::from(spec);
-    let fit = LinearFit::load(&path).with_context(|| format!("loading --model {spec}"))?;
-    if let Some(note) = replaced_springs_note(spec, &fit, system) {
+    let loaded = regcloth::learning::load(&path).with_context(|| format!("loading --model {spec}"))?;
+    if let Some(note) = replaced_springs_note(spec, loaded.training(), system) {
         eprintln!("{note}");
     }
-    Ok(fit.into())
+    Ok(loaded.into_model())
 }
 
-/// A note for stderr where the scene's springs differ from the spring `fit` was trained on:
+/// The learnt stepper of `assembly` for `model`. An affine model runs as its
+/// [`LinearSpring`] (the same bits, [`SpringModel::affine`]), so the stepper is compiled for
+/// the linear model: every kernel, the stencil's included, then runs without a virtual call
+/// per spring. Any other model runs behind its box.
+pub fn learnt_stepper(assembly: Assembly, model: Box<dyn SpringModel>) -> Box<dyn Stepper> {
+    match model.affine() {
+        Some(linear) => assembly.stepper(linear),
+        None => assembly.stepper(model),
+    }
+}
+
+/// A note for stderr where the scene's springs differ from the spring a model was trained on:
 /// the learnt spring replaces them (their k and c, and `--stiffness`/`--damping`, then change
 /// the reference alone), which a user who expects a run of the scene's springs should know.
-fn replaced_springs_note(spec: &str, fit: &LinearFit, system: &System) -> Option<String> {
-    let (k, c) = (fit.training.stiffness, fit.training.damping);
+fn replaced_springs_note(spec: &str, training: &TrainingInfo, system: &System) -> Option<String> {
+    let (k, c) = (training.stiffness, training.damping);
     let sp = &system.springs;
     let differs = sp.stiffness.iter().any(|&x| x != k) || sp.damping.iter().any(|&x| x != c);
     let range = |v: &[f64]| {
@@ -70,7 +83,7 @@ impl StepperArgs {
     /// The selected stepper for `system` at step `dt`.
     pub fn stepper(&self, system: &System, dt: f64) -> anyhow::Result<Box<dyn Stepper>> {
         match &self.model {
-            Some(spec) => Ok(self.assembly.stepper(load_model(spec, system, dt)?)),
+            Some(spec) => Ok(learnt_stepper(self.assembly, load_model(spec, system, dt)?)),
             None => Ok(self.integrator.stepper()),
         }
     }

@@ -2,7 +2,10 @@
 //!
 //! A learnt spring maps the 1D state `(e, v)` of the training scenario (elongation and
 //! velocity of a particle of mass `m` on one spring) to the change `(Δe, Δv)` over one step
-//! `Δt`. Any regressor that implements [`SpringModel`] can drive the learnt steppers.
+//! `Δt`. Any regressor that implements [`SpringModel`] can drive the learnt steppers. The
+//! interface itself ([`SpringModel`], [`TrainingFrame`], [`LinearSpring`], [`check_dt`]) lives
+//! in [`crate::spring_model`], below both this module and [`crate::stepper`], and is
+//! re-exported here.
 //!
 //! # The pipeline
 //!
@@ -13,7 +16,9 @@
 //!    [`LinearFit`] (the fitted model, a [`SpringModel`] that converts into a [`LinearSpring`]).
 //!    The split follows linfa's `Fit`/`Predict`: a later nonlinear regressor is another
 //!    settings type implementing [`Fit`] whose `Model` implements [`SpringModel`].
-//! 3. [`model_file`]: the versioned JSON model file ([`LinearFit::save`], [`LinearFit::load`]).
+//! 3. [`model_file`]: the versioned JSON model file, tagged by its `"model"` kind
+//!    ([`LinearFit::save`], [`LinearFit::load`]); [`load`] reads a file of any known kind
+//!    ([`KINDS`]) into a [`LoadedModel`], a [`SpringModel`] behind a `Box<dyn SpringModel>`.
 //! 4. [`check_dt`]: a learnt stepper refuses a simulation Δt other than the training Δt.
 //!
 //! [`train_linear`] runs 1 and 2 in memory.
@@ -49,42 +54,18 @@
 //! should be `Δt(1 − cΔt)` (with m = 1), as the substitution above shows.
 
 pub mod dataset;
-mod linear;
 pub mod model_file;
 pub mod npy;
 pub mod ols;
 
 pub use dataset::{generate, generate_one, Dataset, GenerateSettings, TrainingInfo};
-pub use linear::LinearSpring;
+pub use model_file::{load, LoadedModel, ModelKind, KINDS};
 pub use ols::{FitMetrics, LinearFit, OlsSettings, OutputMetrics, Solver};
+/// The model/simulation step check ([`crate::spring_model::check_training_dt`]).
+pub use crate::spring_model::check_training_dt as check_dt;
+pub use crate::spring_model::{LinearSpring, SpringModel, TrainingFrame, DT_TOLERANCE};
 
-use crate::error::{Error, Result};
-
-/// The 1D training scenario a learnt spring was fitted in.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct TrainingFrame {
-    /// Time step of the training data, s.
-    pub dt: f64,
-    /// Mass of the training particle, kg (the paper uses 1).
-    pub mass: f64,
-    /// Rest length of the training spring, m.
-    pub rest_length: f64,
-}
-
-/// A fitted next-state predictor of one spring, in its 1D training frame.
-pub trait SpringModel: Send + Sync {
-    /// Predicted `[Δe, Δv]` over one step from elongation `e` and velocity `v`.
-    fn predict(&self, e: f64, v: f64) -> [f64; 2];
-
-    /// The scenario the model was trained in.
-    fn frame(&self) -> TrainingFrame;
-
-    /// The model as a [`LinearSpring`], if it is one: the learnt steppers then run vector
-    /// kernels with its coefficients (the same bits as [`SpringModel::predict`]).
-    fn as_linear(&self) -> Option<&LinearSpring> {
-        None
-    }
-}
+use crate::error::Result;
 
 /// A regressor's settings (the unfitted estimator): fitting them to a data set gives a model.
 pub trait Fit {
@@ -95,48 +76,9 @@ pub trait Fit {
     fn fit(&self, data: &Dataset) -> Result<Self::Model>;
 }
 
-/// Relative tolerance of [`check_dt`].
-pub const DT_TOLERANCE: f64 = 1e-12;
-
-/// Checks that a model trained with step `model_dt` may drive a simulation stepping `sim_dt`.
-///
-/// A learnt spring predicts one step of its training Δt, so any other step is refused: the
-/// two must agree to a relative [`DT_TOLERANCE`]. The error names both values.
-pub fn check_dt(model_dt: f64, sim_dt: f64) -> Result<()> {
-    if !(model_dt.is_finite() && model_dt > 0.0) {
-        return Err(Error::Model(format!("training dt = {model_dt}: must be a positive finite number of seconds")));
-    }
-    crate::stepper::check_dt(sim_dt)?;
-    if (model_dt - sim_dt).abs() <= DT_TOLERANCE * model_dt.max(sim_dt) {
-        Ok(())
-    } else {
-        Err(Error::Model(format!(
-            "the model was trained with dt = {model_dt} s but the simulation steps with dt = {sim_dt} s: a learnt \
-             spring predicts one step of its training dt only (retrain with dt = {sim_dt} or simulate with \
-             dt = {model_dt})"
-        )))
-    }
-}
-
 /// Generates the data sets of `settings` and fits each with the default [`OlsSettings`], in
 /// memory: one fitted model per stiffness, in the order of `settings.stiffness`.
 pub fn train_linear(settings: &GenerateSettings) -> Result<Vec<LinearFit>> {
     let ols = OlsSettings::default();
     generate(settings)?.iter().map(|d| ols.fit(d)).collect()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn check_dt_accepts_rounding_and_names_both_values() {
-        assert!(check_dt(0.01, 0.01).is_ok());
-        assert!(check_dt(0.01, 0.01 * (1.0 + 1e-14)).is_ok());
-        let err = check_dt(0.01, 0.005).unwrap_err().to_string();
-        assert!(err.contains("0.01") && err.contains("0.005"), "{err}");
-        assert!(check_dt(0.01, 0.01 * (1.0 + 1e-9)).is_err());
-        assert!(check_dt(f64::NAN, 0.01).is_err());
-        assert!(check_dt(0.01, 0.0).is_err());
-    }
 }

@@ -1,4 +1,5 @@
-//! The model file: versioned JSON holding a [`LinearFit`]. See `docs/model-format.md`.
+//! The model file: versioned JSON, tagged by the kind of model it holds. See
+//! `docs/model-format.md`.
 //!
 //! ```json
 //! {
@@ -12,18 +13,29 @@
 //! }
 //! ```
 //!
+//! # Layout
+//!
+//! Every file has the common fields `format`, `version`, `model` (the kind tag, default
+//! `"linear"`) and `training` (the settings of the training data, a [`TrainingInfo`]). The
+//! other top-level fields are the kind's payload, which the kind's loader parses: for
+//! [`LINEAR`], `coefficients` and `metrics` (a [`LinearFit`]). The kinds this regcloth reads
+//! are the registry [`KINDS`]; [`load`] reads a file of any of them into a [`LoadedModel`].
+//!
+//! # Checks
+//!
 //! Loading checks, in this order, and names the problem: valid JSON (and no `NaN`/`Infinity`
 //! tokens, which JSON does not have), `format`, `version`, `model`, the required fields (by
-//! their dotted path, e.g. `training.dt`), unknown fields, finite coefficients, then the
-//! values of the training settings. Floats are written with the shortest representation that
-//! reads back to the same bits, so a save/load round trip is exact.
+//! their dotted path, e.g. `training.dt`), unknown fields, the values of the training
+//! settings, then the payload (for a linear model: a 2×3 array of finite coefficients, then
+//! finite metrics). Floats are written with the shortest representation that reads back to the
+//! same bits, so a save/load round trip is exact.
 
 use super::dataset::{training_field, TrainingInfo};
 use super::ols::{FitMetrics, LinearFit};
-use super::LinearSpring;
+use super::{LinearSpring, SpringModel, TrainingFrame};
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use serde_json::{Map, Value};
 use std::path::Path;
 
 /// The `"format"` of a model file.
@@ -33,76 +45,246 @@ pub const VERSION: u64 = 1;
 /// The `"model"` kind of a linear learnt spring.
 pub const LINEAR: &str = "linear";
 
+/// The fields every model file has, whatever its kind, in the order they are written.
+const COMMON_FIELDS: [&str; 4] = ["format", "version", "model", "training"];
+
 /// Required fields of `"training"`.
 const TRAINING_FIELDS: [&str; 9] =
     ["stiffness", "damping", "dt", "mass", "rest_length", "stretches", "steps", "noise", "seed"];
 
-#[derive(Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FileV1 {
-    format: String,
-    version: u64,
-    #[serde(default = "linear")]
-    model: String,
-    training: TrainingInfo,
-    coefficients: [[f64; 3]; 2],
-    metrics: FitMetrics,
+/// One kind of model a file can hold: its `"model"` tag, its payload's top-level fields and
+/// its loader.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelKind {
+    /// The `"model"` tag of the kind's files.
+    pub name: &'static str,
+    /// The top-level fields of the kind's payload, all required, in the order written.
+    pub fields: &'static [&'static str],
+    /// Parses the payload (the file's object without the common fields) of a file trained
+    /// with `training`; `origin` names the source in error messages.
+    pub load: fn(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<Box<dyn SpringModel>>,
 }
 
-fn linear() -> String {
-    LINEAR.into()
+/// The model kinds this regcloth reads, keyed by the file's `"model"` tag.
+pub const KINDS: &[ModelKind] = &[ModelKind { name: LINEAR, fields: &LINEAR_FIELDS, load: load_linear }];
+
+/// The payload fields of a [`LINEAR`] model.
+const LINEAR_FIELDS: [&str; 2] = ["coefficients", "metrics"];
+
+/// The kind named `name`, if this regcloth knows it.
+#[must_use]
+pub fn kind(name: &str) -> Option<&'static ModelKind> {
+    KINDS.iter().find(|k| k.name == name)
+}
+
+/// A model read from a file: its kind, its training settings and the model.
+pub struct LoadedModel {
+    kind: &'static ModelKind,
+    training: TrainingInfo,
+    model: Box<dyn SpringModel>,
+}
+
+impl LoadedModel {
+    /// The kind of the model (its file's `"model"` tag).
+    #[must_use]
+    pub fn kind(&self) -> &'static str {
+        self.kind.name
+    }
+
+    /// The settings of the data the model was trained on.
+    #[must_use]
+    pub fn training(&self) -> &TrainingInfo {
+        &self.training
+    }
+
+    /// The model.
+    #[must_use]
+    pub fn model(&self) -> &dyn SpringModel {
+        self.model.as_ref()
+    }
+
+    /// The model, for a learnt stepper.
+    #[must_use]
+    pub fn into_model(self) -> Box<dyn SpringModel> {
+        self.model
+    }
+}
+
+impl std::fmt::Debug for LoadedModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LoadedModel")
+            .field("kind", &self.kind.name)
+            .field("training", &self.training)
+            .field("affine", &self.model.affine())
+            .finish_non_exhaustive()
+    }
+}
+
+impl SpringModel for LoadedModel {
+    #[inline(always)]
+    fn predict(&self, e: f64, v: f64) -> [f64; 2] {
+        self.model.predict(e, v)
+    }
+
+    fn frame(&self) -> TrainingFrame {
+        self.model.frame()
+    }
+
+    fn affine(&self) -> Option<LinearSpring> {
+        self.model.affine()
+    }
+
+    fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
+        self.model.predict_batch(e, v, de, dv);
+    }
+
+    fn as_linear(&self) -> Option<&LinearSpring> {
+        self.model.as_linear()
+    }
+}
+
+/// Reads and checks a model file of any kind in [`KINDS`].
+pub fn load(path: &Path) -> Result<LoadedModel> {
+    let text = crate::io::read_to_string(path)?;
+    from_json(&text, &path.display().to_string())
+}
+
+/// Parses and checks model file text of any kind in [`KINDS`]. `origin` names the source in
+/// error messages.
+pub fn from_json(text: &str, origin: &str) -> Result<LoadedModel> {
+    let (kind, training, payload) = read_common(text, origin)?;
+    let model = (kind.load)(payload, &training, origin)?;
+    Ok(LoadedModel { kind, training, model })
+}
+
+/// The file text of a model of `kind` trained with `training`: the common fields, then the
+/// payload (pretty JSON, ending with a newline).
+fn file_text<P: Serialize>(kind: &str, training: &TrainingInfo, payload: &P) -> String {
+    #[derive(Serialize)]
+    struct File<'a, P> {
+        format: &'a str,
+        version: u64,
+        model: &'a str,
+        training: &'a TrainingInfo,
+        #[serde(flatten)]
+        payload: &'a P,
+    }
+    let file = File { format: FORMAT, version: VERSION, model: kind, training, payload };
+    serde_json::to_string_pretty(&file).expect("a model always serialises") + "\n"
 }
 
 fn fail(origin: &str, msg: impl std::fmt::Display) -> Error {
     Error::Model(format!("{origin}: {msg}"))
 }
 
-fn check_finite(origin: &str, fit: &LinearFit) -> Result<()> {
-    match non_finite_field(fit) {
-        Some(msg) => Err(fail(origin, msg)),
-        None => Ok(()),
+/// `a`, `b` and `c` as serde lists expected fields: "`a`", "`a` or `b`", "one of `a`, `b`, `c`".
+fn expected_fields(fields: &[&str]) -> String {
+    let quoted: Vec<String> = fields.iter().map(|f| format!("`{f}`")).collect();
+    match quoted.as_slice() {
+        [] => "there are no fields".into(),
+        [a] => format!("expected {a}"),
+        [a, b] => format!("expected {a} or {b}"),
+        all => format!("expected one of {}", all.join(", ")),
     }
 }
 
-/// The first coefficient or metric of `fit` that is not finite, as `field = value: must be a
-/// finite number`; `None` if all are finite.
-pub(super) fn non_finite_field(fit: &LinearFit) -> Option<String> {
-    for (r, row) in fit.spring.coefficients.iter().enumerate() {
+/// The common part of a file: checks it and returns the kind, the training settings and the
+/// payload (the object without the common fields), for the kind's loader.
+fn read_common(text: &str, origin: &str) -> Result<(&'static ModelKind, TrainingInfo, Map<String, Value>)> {
+    let value: Value = serde_json::from_str(text).map_err(|e| {
+        let has_token = |t: &str| text.contains(t);
+        if has_token("NaN") || has_token("Infinity") {
+            fail(origin, format!("contains NaN or Infinity, which JSON does not allow: coefficients and metrics must be finite numbers ({e})"))
+        } else {
+            fail(origin, format!("not valid JSON: {e}"))
+        }
+    })?;
+    let Value::Object(mut obj) = value else { return Err(fail(origin, "expected a JSON object")) };
+    let format = obj.get("format").ok_or_else(|| fail(origin, "missing field `format`"))?;
+    if format.as_str() != Some(FORMAT) {
+        return Err(fail(origin, format!("unknown format {format} (expected \"{FORMAT}\")")));
+    }
+    let version = obj.get("version").ok_or_else(|| fail(origin, "missing field `version`"))?;
+    if version.as_u64() != Some(VERSION) {
+        return Err(fail(origin, format!("unsupported version {version} (this regcloth reads version {VERSION})")));
+    }
+    let kind = match obj.get("model") {
+        None => kind(LINEAR).expect("the linear kind is registered"),
+        Some(model) => model.as_str().and_then(kind).ok_or_else(|| {
+            let known: Vec<String> = KINDS.iter().map(|k| format!("\"{}\"", k.name)).collect();
+            fail(origin, format!("unknown model {model} (this regcloth knows {})", known.join(", ")))
+        })?,
+    };
+    for key in std::iter::once("training").chain(kind.fields.iter().copied()) {
+        if !obj.contains_key(key) {
+            return Err(fail(origin, format!("missing field `{key}`")));
+        }
+    }
+    let training = obj["training"].as_object().ok_or_else(|| fail(origin, "`training` must be an object"))?;
+    for key in TRAINING_FIELDS {
+        if !training.contains_key(key) {
+            return Err(fail(origin, format!("missing field `training.{key}`")));
+        }
+    }
+    let known = |key: &str| COMMON_FIELDS.contains(&key) || kind.fields.contains(&key);
+    if let Some(key) = obj.keys().find(|k| !known(k)) {
+        let all: Vec<&str> = COMMON_FIELDS.iter().chain(kind.fields).copied().collect();
+        return Err(fail(origin, format!("unknown field `{key}`, {}", expected_fields(&all))));
+    }
+    let training = obj.remove("training").expect("checked above");
+    let training: TrainingInfo = serde_json::from_value(training).map_err(|e| fail(origin, e))?;
+    training.check().map_err(|e| fail(origin, training_field(e)))?;
+    for key in COMMON_FIELDS {
+        obj.remove(key);
+    }
+    Ok((kind, training, obj))
+}
+
+/// The payload of a [`LINEAR`] model file.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LinearPayload {
+    coefficients: [[f64; 3]; 2],
+    metrics: FitMetrics,
+}
+
+/// The [`ModelKind::load`] of [`LINEAR`].
+fn load_linear(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<Box<dyn SpringModel>> {
+    Ok(Box::new(linear_fit(payload, training, origin)?))
+}
+
+/// Parses and checks the payload of a [`LINEAR`] model file.
+fn linear_fit(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<LinearFit> {
+    let rows = payload["coefficients"].as_array().filter(|r| r.len() == 2).ok_or_else(|| {
+        fail(origin, "`coefficients` must be a 2x3 array: rows [de, dv], columns [intercept, e, v]")
+    })?;
+    for (r, row) in rows.iter().enumerate() {
+        let row = row.as_array().filter(|c| c.len() == 3).ok_or_else(|| {
+            fail(origin, format!("`coefficients[{r}]` must be an array of 3 numbers [intercept, e, v]"))
+        })?;
         for (c, x) in row.iter().enumerate() {
-            if !x.is_finite() {
-                return Some(format!("coefficients[{r}][{c}] = {x}: must be a finite number"));
+            if !x.as_f64().is_some_and(f64::is_finite) {
+                return Err(fail(origin, format!("coefficients[{r}][{c}] = {x}: must be a finite number")));
             }
         }
     }
-    let m = &fit.metrics;
-    let named = [
-        ("metrics.condition_number", m.condition_number),
-        ("metrics.scaled_condition_number", m.scaled_condition_number),
-        ("metrics.de.r2", m.de.r2),
-        ("metrics.de.rms", m.de.rms),
-        ("metrics.de.max_abs", m.de.max_abs),
-        ("metrics.dv.r2", m.dv.r2),
-        ("metrics.dv.rms", m.dv.rms),
-        ("metrics.dv.max_abs", m.dv.max_abs),
-        ("metrics.learnt_stiffness", m.learnt_stiffness),
-        ("metrics.learnt_damping", m.learnt_damping),
-    ];
-    named.into_iter().find(|(_, x)| !x.is_finite()).map(|(name, x)| format!("{name} = {x}: must be a finite number"))
+    let file: LinearPayload = serde_json::from_value(Value::Object(payload)).map_err(|e| fail(origin, e))?;
+    let spring = LinearSpring { coefficients: file.coefficients, frame: training.frame() };
+    let fit = LinearFit { spring, training: training.clone(), metrics: file.metrics };
+    match fit.non_finite_field() {
+        Some(msg) => Err(fail(origin, msg)),
+        None => Ok(fit),
+    }
 }
 
 impl LinearFit {
     /// The model file text (pretty JSON, ending with a newline). Refuses non-finite values.
     pub fn to_json(&self) -> Result<String> {
-        check_finite("model", self)?;
-        let file = FileV1 {
-            format: FORMAT.into(),
-            version: VERSION,
-            model: LINEAR.into(),
-            training: self.training.clone(),
-            coefficients: self.spring.coefficients,
-            metrics: self.metrics,
-        };
-        Ok(serde_json::to_string_pretty(&file).expect("a model always serialises") + "\n")
+        if let Some(msg) = self.non_finite_field() {
+            return Err(fail("model", msg));
+        }
+        let payload = LinearPayload { coefficients: self.spring.coefficients, metrics: self.metrics };
+        Ok(file_text(LINEAR, &self.training, &payload))
     }
 
     /// Writes the model file atomically.
@@ -114,65 +296,19 @@ impl LinearFit {
         crate::io::write_bytes_atomic(path, text.as_bytes())
     }
 
-    /// Reads and checks a model file.
+    /// Reads and checks a model file of the [`LINEAR`] kind.
     pub fn load(path: &Path) -> Result<Self> {
         let text = crate::io::read_to_string(path)?;
         Self::from_json(&text, &path.display().to_string())
     }
 
-    /// Parses and checks model file text. `origin` names the source in error messages.
+    /// Parses and checks model file text of the [`LINEAR`] kind. `origin` names the source in
+    /// error messages.
     pub fn from_json(text: &str, origin: &str) -> Result<Self> {
-        let value: Value = serde_json::from_str(text).map_err(|e| {
-            let has_token = |t: &str| text.contains(t);
-            if has_token("NaN") || has_token("Infinity") {
-                fail(origin, format!("contains NaN or Infinity, which JSON does not allow: coefficients and metrics must be finite numbers ({e})"))
-            } else {
-                fail(origin, format!("not valid JSON: {e}"))
-            }
-        })?;
-        let obj = value.as_object().ok_or_else(|| fail(origin, "expected a JSON object"))?;
-        let format = obj.get("format").ok_or_else(|| fail(origin, "missing field `format`"))?;
-        if format.as_str() != Some(FORMAT) {
-            return Err(fail(origin, format!("unknown format {format} (expected \"{FORMAT}\")")));
+        let (kind, training, payload) = read_common(text, origin)?;
+        if kind.name != LINEAR {
+            return Err(fail(origin, format!("holds a \"{}\" model, not a \"{LINEAR}\" one", kind.name)));
         }
-        let version = obj.get("version").ok_or_else(|| fail(origin, "missing field `version`"))?;
-        if version.as_u64() != Some(VERSION) {
-            return Err(fail(origin, format!("unsupported version {version} (this regcloth reads version {VERSION})")));
-        }
-        if let Some(model) = obj.get("model") {
-            if model.as_str() != Some(LINEAR) {
-                return Err(fail(origin, format!("unknown model {model} (this regcloth knows \"{LINEAR}\")")));
-            }
-        }
-        for key in ["training", "coefficients", "metrics"] {
-            if !obj.contains_key(key) {
-                return Err(fail(origin, format!("missing field `{key}`")));
-            }
-        }
-        let training = obj["training"].as_object().ok_or_else(|| fail(origin, "`training` must be an object"))?;
-        for key in TRAINING_FIELDS {
-            if !training.contains_key(key) {
-                return Err(fail(origin, format!("missing field `training.{key}`")));
-            }
-        }
-        let rows = obj["coefficients"].as_array().filter(|r| r.len() == 2).ok_or_else(|| {
-            fail(origin, "`coefficients` must be a 2x3 array: rows [de, dv], columns [intercept, e, v]")
-        })?;
-        for (r, row) in rows.iter().enumerate() {
-            let row = row.as_array().filter(|c| c.len() == 3).ok_or_else(|| {
-                fail(origin, format!("`coefficients[{r}]` must be an array of 3 numbers [intercept, e, v]"))
-            })?;
-            for (c, x) in row.iter().enumerate() {
-                if !x.as_f64().is_some_and(f64::is_finite) {
-                    return Err(fail(origin, format!("coefficients[{r}][{c}] = {x}: must be a finite number")));
-                }
-            }
-        }
-        let file: FileV1 = serde_json::from_value(value).map_err(|e| fail(origin, e))?;
-        file.training.check().map_err(|e| fail(origin, training_field(e)))?;
-        let spring = LinearSpring { coefficients: file.coefficients, frame: file.training.frame() };
-        let fit = LinearFit { spring, training: file.training, metrics: file.metrics };
-        check_finite(origin, &fit)?;
-        Ok(fit)
+        linear_fit(payload, &training, origin)
     }
 }

@@ -134,6 +134,32 @@ impl LinearFit {
     pub fn analytic(&self) -> LinearSpring {
         LinearSpring::analytic(self.training.stiffness, self.training.damping, self.spring.frame)
     }
+
+    /// The first coefficient or metric that is not finite, as `field = value: must be a
+    /// finite number`; `None` if all are finite. A fit and a model file refuse such a model.
+    pub(super) fn non_finite_field(&self) -> Option<String> {
+        for (r, row) in self.spring.coefficients.iter().enumerate() {
+            for (c, x) in row.iter().enumerate() {
+                if !x.is_finite() {
+                    return Some(format!("coefficients[{r}][{c}] = {x}: must be a finite number"));
+                }
+            }
+        }
+        let m = &self.metrics;
+        let named = [
+            ("metrics.condition_number", m.condition_number),
+            ("metrics.scaled_condition_number", m.scaled_condition_number),
+            ("metrics.de.r2", m.de.r2),
+            ("metrics.de.rms", m.de.rms),
+            ("metrics.de.max_abs", m.de.max_abs),
+            ("metrics.dv.r2", m.dv.r2),
+            ("metrics.dv.rms", m.dv.rms),
+            ("metrics.dv.max_abs", m.dv.max_abs),
+            ("metrics.learnt_stiffness", m.learnt_stiffness),
+            ("metrics.learnt_damping", m.learnt_damping),
+        ];
+        named.into_iter().find(|(_, x)| !x.is_finite()).map(|(name, x)| format!("{name} = {x}: must be a finite number"))
+    }
 }
 
 impl SpringModel for LinearFit {
@@ -146,6 +172,16 @@ impl SpringModel for LinearFit {
         self.spring.frame
     }
 
+    #[inline]
+    fn affine(&self) -> Option<LinearSpring> {
+        Some(self.spring)
+    }
+
+    fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
+        self.spring.predict_batch(e, v, de, dv);
+    }
+
+    #[inline]
     fn as_linear(&self) -> Option<&LinearSpring> {
         Some(&self.spring)
     }
@@ -189,7 +225,7 @@ impl Fit for OlsSettings {
             learnt_damping: spring.damping(),
         };
         let fit = LinearFit { spring, training: data.info.clone(), metrics };
-        if let Some(msg) = super::model_file::non_finite_field(&fit) {
+        if let Some(msg) = fit.non_finite_field() {
             return Err(Error::Fit(format!("{msg} (the data are too large or too small for a fit in f64)")));
         }
         Ok(fit)

@@ -291,7 +291,7 @@ impl SceneSpec {
 
     /// Checks the time settings.
     pub fn check_time(&self) -> Result<()> {
-        crate::stepper::check_dt(self.dt)?;
+        crate::spring_model::check_step(self.dt)?;
         if self.substeps == 0 {
             return Err(Error::invalid("substeps", 0, "must be at least 1"));
         }

@@ -32,11 +32,16 @@
 //! the superposed form (24 bytes a spring, as the reference's buffer) at every benchmark
 //! size up to cloth-1024x1024 ([`SUPERPOSED_PER_SPRING_MAX_SPRINGS`], 8 M springs), the
 //! averaged one (56 bytes a spring) up to cloth-256x256 ([`AVERAGED_PER_SPRING_MAX_SPRINGS`],
-//! 0.5 M springs). The AVX2 forms need the model's coefficients and run only for a
-//! [`LinearSpring`] ([`SpringModel::as_linear`]); other models take the scalar forms.
+//! 0.5 M springs).
+//!
+//! Which form a model runs is decided in one place, [`ModelKernel`], from the instruction set
+//! and the model's capabilities: the AVX2 forms need the model's coefficients and run for an
+//! affine model ([`SpringModel::affine`]), whatever its type (a [`LinearSpring`], a fit, or a
+//! linear model loaded from a file behind a `Box<dyn SpringModel>`); other models take the
+//! scalar forms, which call [`SpringModel::predict`].
 
 use super::kernels::{Isa, Neighbour, LANES, SIGN_BIT};
-use crate::learning::{LinearSpring, SpringModel};
+use crate::spring_model::{LinearSpring, SpringModel};
 use crate::system::Springs;
 use glam::DVec3;
 
@@ -54,9 +59,9 @@ pub struct ClassFrame {
 /// A linear model that looks fitted (intercepts, and no exact relation between its rows), and
 /// two class frames, one of them scaled: the learnt steppers' unit tests.
 #[cfg(test)]
-pub(crate) fn fitted_looking_model() -> (crate::learning::LinearSpring, [ClassFrame; 2]) {
-    let frame = crate::learning::TrainingFrame { dt: 0.01, mass: 1.0, rest_length: 1.0 };
-    let model = crate::learning::LinearSpring { coefficients: [[1e-4, -0.031, 0.0097], [2e-3, -3.1, -0.021]], frame };
+pub(crate) fn fitted_looking_model() -> (LinearSpring, [ClassFrame; 2]) {
+    let frame = crate::spring_model::TrainingFrame { dt: 0.01, mass: 1.0, rest_length: 1.0 };
+    let model = LinearSpring { coefficients: [[1e-4, -0.031, 0.0097], [2e-3, -3.1, -0.021]], frame };
     let frames = [
         ClassFrame { rest_length: 1.0, scale: 1.0, unscale: 1.0 },
         ClassFrame { rest_length: 1.5, scale: 1.0 / 1.5, unscale: 1.5 },
@@ -103,6 +108,156 @@ impl From<&LinearSpring> for Linear {
     }
 }
 
+/// The kernels one model runs, chosen once from the instruction set and the model's
+/// capabilities: the AVX2 forms with the coefficients of [`SpringModel::affine`] for an affine
+/// model on an AVX2 CPU, the scalar forms (which call [`SpringModel::predict`]) otherwise.
+/// Both give the same bits. A linear model behind a `Box<dyn SpringModel>` reports the same
+/// affine form as the bare [`LinearSpring`], so it runs the same vector kernels.
+///
+/// Build it once per step (or per chunk) and call its passes and gathers: the choice then
+/// costs nothing per spring or per particle.
+pub struct ModelKernel<'m, M: ?Sized> {
+    model: &'m M,
+    train_dt: f64,
+    /// The coefficients of the AVX2 forms: `Some` only for an affine model on an AVX2 CPU.
+    linear: Option<LinearSpring>,
+}
+
+impl<M: ?Sized> Clone for ModelKernel<'_, M> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<M: ?Sized> Copy for ModelKernel<'_, M> {}
+
+impl<'m, M: SpringModel + ?Sized> ModelKernel<'m, M> {
+    /// The kernel of `model` on `isa` (the AVX2 forms need [`Isa::Avx2`] and an affine model).
+    #[must_use]
+    #[inline]
+    pub fn new(isa: Isa, model: &'m M) -> Self {
+        let linear = match isa {
+            Isa::Avx2 if cfg!(target_arch = "x86_64") => model.affine(),
+            _ => None,
+        };
+        ModelKernel { model, train_dt: model.frame().dt, linear }
+    }
+
+    /// True if this kernel runs the AVX2 forms (an affine model on an AVX2 CPU).
+    #[must_use]
+    pub fn is_vector(&self) -> bool {
+        self.linear.is_some()
+    }
+
+    /// One chunk of the superposed per-spring pass: springs from `first` (a multiple of
+    /// [`LANES`]) into the blocks `out`, up to the last spring.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn superposed_pass(
+        &self,
+        first: usize,
+        out: &mut [SuperposedBlock],
+        springs: &Springs,
+        class_of: &[u32],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) {
+        let (model, train_dt) = (self.model, self.train_dt);
+        let n = (out.len() * LANES).min(springs.len() - first);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(lin) = &self.linear {
+            // SAFETY: `linear` is only set for `Isa::Avx2`, which is only chosen when the CPU
+            // has AVX2 (`Isa::detect`).
+            unsafe { avx2::superposed_pass(lin, train_dt, first, n, out, springs, class_of, frames, x, v) };
+            return;
+        }
+        superposed_pass_plain(model, train_dt, first, 0, n, out, springs, class_of, frames, x, v);
+    }
+
+    /// One chunk of the averaged per-spring pass: springs from `first` (a multiple of
+    /// [`LANES`]) into the blocks `out`, up to the last spring.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn averaged_pass(
+        &self,
+        first: usize,
+        out: &mut [AveragedBlock],
+        springs: &Springs,
+        class_of: &[u32],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) {
+        let n = (out.len() * LANES).min(springs.len() - first);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(lin) = &self.linear {
+            // SAFETY: as in `superposed_pass`.
+            unsafe { avx2::averaged_pass(lin, first, n, out, springs, class_of, frames, x, v) };
+            return;
+        }
+        averaged_pass_plain(self.model, first, 0, n, out, springs, class_of, frames, x, v);
+    }
+
+    /// The superposed sums `(Σ Δx terms, Σ Δv terms)` of a particle at `(xp, vp)` over its
+    /// neighbours, each spring evaluated from its side (the per-particle form).
+    #[must_use]
+    #[inline(always)]
+    pub fn superposed_gather_twice(
+        &self,
+        xp: DVec3,
+        vp: DVec3,
+        neighbours: &[Neighbour],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) -> (DVec3, DVec3) {
+        let (model, train_dt) = (self.model, self.train_dt);
+        #[cfg(target_arch = "x86_64")]
+        if let Some(lin) = &self.linear {
+            // SAFETY: as in `superposed_pass`.
+            return unsafe { avx2::gather_twice::<true>(lin, train_dt, xp, vp, neighbours, frames, x, v) };
+        }
+        let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+        for nb in neighbours {
+            let q = nb.other as usize;
+            let (a, b) = superposed_term(model, train_dt, xp - x[q], vp - v[q], frames[nb.class as usize]);
+            sx += a;
+            sv += b;
+        }
+        (sx, sv)
+    }
+
+    /// The averaged sums (before the division by the valence) of a particle at `(xp, vp)`
+    /// over its neighbours, each spring evaluated from its side (the per-particle form).
+    #[must_use]
+    #[inline(always)]
+    pub fn averaged_gather_twice(
+        &self,
+        xp: DVec3,
+        vp: DVec3,
+        neighbours: &[Neighbour],
+        frames: &[ClassFrame],
+        x: &[DVec3],
+        v: &[DVec3],
+    ) -> (DVec3, DVec3) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(lin) = &self.linear {
+            // SAFETY: as in `superposed_pass`.
+            return unsafe { avx2::gather_twice::<false>(lin, 0.0, xp, vp, neighbours, frames, x, v) };
+        }
+        let _ = v;
+        let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
+        for nb in neighbours {
+            let q = nb.other as usize;
+            let (a, b) = averaged_term(self.model, xp - x[q], vp, frames[nb.class as usize]);
+            sx += a;
+            sv += b;
+        }
+        (sx, sv)
+    }
+}
+
 /// `u`, `e` of `d = x_i − x_j` in the training frame of `c`: the operations of
 /// [`super::learnt_frame::to_training_frame`].
 #[inline(always)]
@@ -116,7 +271,7 @@ fn frame(d: DVec3, c: ClassFrame) -> (DVec3, f64) {
 /// relative velocity `dv`: `σ⁻¹(predict(e, w)[0] − Δt w) u` and `σ⁻¹ predict(e, w)[1] u`.
 #[must_use]
 #[inline(always)]
-pub fn superposed_term<M: SpringModel>(model: &M, train_dt: f64, d: DVec3, dv: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
+pub fn superposed_term<M: SpringModel + ?Sized>(model: &M, train_dt: f64, d: DVec3, dv: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
     let (u, e) = frame(d, c);
     let w = c.scale * dv.dot(u);
     let [de, dvel] = model.predict(e, w);
@@ -127,7 +282,7 @@ pub fn superposed_term<M: SpringModel>(model: &M, train_dt: f64, d: DVec3, dv: D
 /// velocity `v`: `σ⁻¹ predict(e, σ v·u) u`.
 #[must_use]
 #[inline(always)]
-pub fn averaged_term<M: SpringModel>(model: &M, d: DVec3, v: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
+pub fn averaged_term<M: SpringModel + ?Sized>(model: &M, d: DVec3, v: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
     let (u, e) = frame(d, c);
     let [de, dvel] = model.predict(e, c.scale * v.dot(u));
     ((c.unscale * de) * u, (c.unscale * dvel) * u)
@@ -147,8 +302,10 @@ pub fn blocks(n: usize) -> usize {
 
 /// One chunk of the superposed per-spring pass: springs from `first` (a multiple of
 /// [`LANES`]) into the blocks `out`, up to the last spring.
+///
+/// [`ModelKernel::superposed_pass`] of the kernel of `model` on `isa`, chosen at this call.
 #[allow(clippy::too_many_arguments)]
-pub fn superposed_pass<M: SpringModel>(
+pub fn superposed_pass<M: SpringModel + ?Sized>(
     isa: Isa,
     model: &M,
     first: usize,
@@ -159,21 +316,12 @@ pub fn superposed_pass<M: SpringModel>(
     x: &[DVec3],
     v: &[DVec3],
 ) {
-    let train_dt = model.frame().dt;
-    let n = (out.len() * LANES).min(springs.len() - first);
-    #[cfg(target_arch = "x86_64")]
-    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        unsafe { avx2::superposed_pass(lin, train_dt, first, n, out, springs, class_of, frames, x, v) };
-        return;
-    }
-    let _ = isa;
-    superposed_pass_plain(model, train_dt, first, 0, n, out, springs, class_of, frames, x, v);
+    ModelKernel::new(isa, model).superposed_pass(first, out, springs, class_of, frames, x, v);
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn superposed_pass_plain<M: SpringModel>(
+fn superposed_pass_plain<M: SpringModel + ?Sized>(
     model: &M,
     train_dt: f64,
     first: usize,
@@ -227,10 +375,12 @@ pub fn gather_superposed(
 
 /// The superposed sums `(Σ Δx terms, Σ Δv terms)` of a particle at `(xp, vp)` over its
 /// neighbours, each spring evaluated from its side (the per-particle form).
+///
+/// [`ModelKernel::superposed_gather_twice`] of the kernel of `model` on `isa`, chosen at this call.
 #[must_use]
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn superposed_gather_twice<M: SpringModel>(
+pub fn superposed_gather_twice<M: SpringModel + ?Sized>(
     isa: Isa,
     model: &M,
     xp: DVec3,
@@ -240,29 +390,17 @@ pub fn superposed_gather_twice<M: SpringModel>(
     x: &[DVec3],
     v: &[DVec3],
 ) -> (DVec3, DVec3) {
-    let train_dt = model.frame().dt;
-    #[cfg(target_arch = "x86_64")]
-    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        return unsafe { avx2::gather_twice::<true>(lin, train_dt, xp, vp, neighbours, frames, x, v) };
-    }
-    let _ = isa;
-    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
-    for nb in neighbours {
-        let q = nb.other as usize;
-        let (a, b) = superposed_term(model, train_dt, xp - x[q], vp - v[q], frames[nb.class as usize]);
-        sx += a;
-        sv += b;
-    }
-    (sx, sv)
+    ModelKernel::new(isa, model).superposed_gather_twice(xp, vp, neighbours, frames, x, v)
 }
 
 /// The averaged sums (before the division by the valence) of a particle at `(xp, vp)` over its
 /// neighbours, each spring evaluated from its side (the per-particle form).
+///
+/// [`ModelKernel::averaged_gather_twice`] of the kernel of `model` on `isa`, chosen at this call.
 #[must_use]
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn averaged_gather_twice<M: SpringModel>(
+pub fn averaged_gather_twice<M: SpringModel + ?Sized>(
     isa: Isa,
     model: &M,
     xp: DVec3,
@@ -272,20 +410,7 @@ pub fn averaged_gather_twice<M: SpringModel>(
     x: &[DVec3],
     v: &[DVec3],
 ) -> (DVec3, DVec3) {
-    #[cfg(target_arch = "x86_64")]
-    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        return unsafe { avx2::gather_twice::<false>(lin, 0.0, xp, vp, neighbours, frames, x, v) };
-    }
-    let _ = (isa, v);
-    let (mut sx, mut sv) = (DVec3::ZERO, DVec3::ZERO);
-    for nb in neighbours {
-        let q = nb.other as usize;
-        let (a, b) = averaged_term(model, xp - x[q], vp, frames[nb.class as usize]);
-        sx += a;
-        sv += b;
-    }
-    (sx, sv)
+    ModelKernel::new(isa, model).averaged_gather_twice(xp, vp, neighbours, frames, x, v)
 }
 
 /// Per-spring quantities of the averaged assembly for a block of [`LANES`] springs: `u` seen
@@ -295,8 +420,10 @@ pub type AveragedBlock = [[f64; LANES]; 7];
 
 /// One chunk of the averaged per-spring pass: springs from `first` (a multiple of
 /// [`LANES`]) into the blocks `out`, up to the last spring.
+///
+/// [`ModelKernel::averaged_pass`] of the kernel of `model` on `isa`, chosen at this call.
 #[allow(clippy::too_many_arguments)]
-pub fn averaged_pass<M: SpringModel>(
+pub fn averaged_pass<M: SpringModel + ?Sized>(
     isa: Isa,
     model: &M,
     first: usize,
@@ -307,20 +434,12 @@ pub fn averaged_pass<M: SpringModel>(
     x: &[DVec3],
     v: &[DVec3],
 ) {
-    let n = (out.len() * LANES).min(springs.len() - first);
-    #[cfg(target_arch = "x86_64")]
-    if let (Isa::Avx2, Some(lin)) = (isa, model.as_linear()) {
-        // SAFETY: `Isa::Avx2` is only chosen when the CPU has AVX2 (`Isa::detect`).
-        unsafe { avx2::averaged_pass(lin, first, n, out, springs, class_of, frames, x, v) };
-        return;
-    }
-    let _ = isa;
-    averaged_pass_plain(model, first, 0, n, out, springs, class_of, frames, x, v);
+    ModelKernel::new(isa, model).averaged_pass(first, out, springs, class_of, frames, x, v);
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn averaged_pass_plain<M: SpringModel>(
+fn averaged_pass_plain<M: SpringModel + ?Sized>(
     model: &M,
     first: usize,
     from: usize,
@@ -375,7 +494,7 @@ pub fn gather_averaged(signed_spring: &[u32], terms: &[AveragedBlock]) -> (DVec3
 #[allow(clippy::needless_range_loop)] // lane loops read clearer with the lane index
 mod avx2 {
     use super::{ClassFrame, Linear};
-    use crate::learning::LinearSpring;
+    use crate::spring_model::LinearSpring;
     use crate::stepper::kernels::{Neighbour, LANES};
     use crate::system::Springs;
     use glam::DVec3;

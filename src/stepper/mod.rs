@@ -162,14 +162,8 @@ impl std::str::FromStr for Integrator {
     }
 }
 
-/// Checks a time step.
-pub fn check_dt(dt: f64) -> Result<()> {
-    if dt.is_finite() && dt > 0.0 {
-        Ok(())
-    } else {
-        Err(Error::invalid("dt", dt, "must be a positive finite number of seconds"))
-    }
-}
+/// Checks a time step ([`crate::spring_model::check_step`]).
+pub use crate::spring_model::check_step as check_dt;
 
 /// How a learnt spring is assembled into a structure.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

@@ -1,4 +1,4 @@
-//! The fitted linear learnt spring.
+//! The linear (affine) learnt spring.
 //!
 //! ```text
 //! Δe = α₀ + α_e e + α_v v
@@ -60,6 +60,22 @@ impl SpringModel for LinearSpring {
         self.frame
     }
 
+    #[inline]
+    fn affine(&self) -> Option<LinearSpring> {
+        Some(*self)
+    }
+
+    /// The rows of [`SpringModel::predict`] over the slices, one loop per call (it vectorises).
+    fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
+        super::check_batch(e, v, de, dv);
+        let [a, g] = self.coefficients;
+        for (((e, v), de), dv) in e.iter().zip(v).zip(de.iter_mut()).zip(dv.iter_mut()) {
+            *de = a[0] + a[1] * e + a[2] * v;
+            *dv = g[0] + g[1] * e + g[2] * v;
+        }
+    }
+
+    #[inline]
     fn as_linear(&self) -> Option<&LinearSpring> {
         Some(self)
     }
