@@ -194,8 +194,8 @@ mod tests {
         assert_eq!(boxed.as_linear(), Some(&linear));
         let shared: Arc<dyn SpringModel> = Arc::new(linear);
         assert_eq!(shared.affine(), Some(linear));
-        assert_eq!(Box::new(boxed).affine(), Some(linear));
         assert_eq!(boxed.frame(), linear.frame);
+        assert_eq!(Box::new(boxed).affine(), Some(linear));
     }
 
     /// A model that is not affine: the default capabilities.
