@@ -192,7 +192,11 @@ fn the_model_file_text_is_unchanged_by_a_round_trip_through_the_generic_loader()
     let back = LinearFit::from_json(&text, "m").unwrap();
     assert_eq!(back, fit);
     assert_eq!(back.to_json().unwrap(), text);
-    let keys: Vec<String> = serde_json::from_str::<serde_json::Value>(&text).unwrap().as_object().unwrap().keys().cloned().collect();
+    let keys: Vec<String> =
+        serde_json::from_str::<serde_json::Value>(&text).unwrap().as_object().unwrap().keys().cloned().collect();
     assert_eq!(keys.len(), 6);
-    assert!(text.find("\"format\"") < text.find("\"training\"") && text.find("\"training\"") < text.find("\"coefficients\""));
+    assert!(
+        text.find("\"format\"") < text.find("\"training\"")
+            && text.find("\"training\"") < text.find("\"coefficients\"")
+    );
 }

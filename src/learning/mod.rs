@@ -58,12 +58,12 @@ pub mod model_file;
 pub mod npy;
 pub mod ols;
 
-pub use dataset::{generate, generate_one, Dataset, GenerateSettings, TrainingInfo};
-pub use model_file::{load, LoadedModel, ModelKind, KINDS};
-pub use ols::{FitMetrics, LinearFit, OlsSettings, OutputMetrics, Solver};
 /// The model/simulation step check ([`crate::spring_model::check_training_dt`]).
 pub use crate::spring_model::check_training_dt as check_dt;
 pub use crate::spring_model::{LinearSpring, SpringModel, TrainingFrame, DT_TOLERANCE};
+pub use dataset::{generate, generate_one, Dataset, GenerateSettings, TrainingInfo};
+pub use model_file::{load, LoadedModel, ModelKind, KINDS};
+pub use ols::{FitMetrics, LinearFit, OlsSettings, OutputMetrics, Solver};
 
 use crate::error::Result;
 

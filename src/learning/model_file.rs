@@ -52,6 +52,11 @@ const COMMON_FIELDS: [&str; 4] = ["format", "version", "model", "training"];
 const TRAINING_FIELDS: [&str; 9] =
     ["stiffness", "damping", "dt", "mass", "rest_length", "stretches", "steps", "noise", "seed"];
 
+/// The loader of a kind's payload: the file's object without the common fields, the training
+/// settings, and the origin that error messages name.
+pub type LoadFn =
+    fn(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<Box<dyn SpringModel>>;
+
 /// One kind of model a file can hold: its `"model"` tag, its payload's top-level fields and
 /// its loader.
 #[derive(Debug, Clone, Copy)]
@@ -62,7 +67,7 @@ pub struct ModelKind {
     pub fields: &'static [&'static str],
     /// Parses the payload (the file's object without the common fields) of a file trained
     /// with `training`; `origin` names the source in error messages.
-    pub load: fn(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<Box<dyn SpringModel>>,
+    pub load: LoadFn,
 }
 
 /// The model kinds this regcloth reads, keyed by the file's `"model"` tag.
@@ -255,9 +260,10 @@ fn load_linear(payload: Map<String, Value>, training: &TrainingInfo, origin: &st
 
 /// Parses and checks the payload of a [`LINEAR`] model file.
 fn linear_fit(payload: Map<String, Value>, training: &TrainingInfo, origin: &str) -> Result<LinearFit> {
-    let rows = payload["coefficients"].as_array().filter(|r| r.len() == 2).ok_or_else(|| {
-        fail(origin, "`coefficients` must be a 2x3 array: rows [de, dv], columns [intercept, e, v]")
-    })?;
+    let rows = payload["coefficients"]
+        .as_array()
+        .filter(|r| r.len() == 2)
+        .ok_or_else(|| fail(origin, "`coefficients` must be a 2x3 array: rows [de, dv], columns [intercept, e, v]"))?;
     for (r, row) in rows.iter().enumerate() {
         let row = row.as_array().filter(|c| c.len() == 3).ok_or_else(|| {
             fail(origin, format!("`coefficients[{r}]` must be an array of 3 numbers [intercept, e, v]"))

@@ -158,7 +158,10 @@ impl LinearFit {
             ("metrics.learnt_stiffness", m.learnt_stiffness),
             ("metrics.learnt_damping", m.learnt_damping),
         ];
-        named.into_iter().find(|(_, x)| !x.is_finite()).map(|(name, x)| format!("{name} = {x}: must be a finite number"))
+        named
+            .into_iter()
+            .find(|(_, x)| !x.is_finite())
+            .map(|(name, x)| format!("{name} = {x}: must be a finite number"))
     }
 }
 

@@ -271,7 +271,13 @@ fn frame(d: DVec3, c: ClassFrame) -> (DVec3, f64) {
 /// relative velocity `dv`: `σ⁻¹(predict(e, w)[0] − Δt w) u` and `σ⁻¹ predict(e, w)[1] u`.
 #[must_use]
 #[inline(always)]
-pub fn superposed_term<M: SpringModel + ?Sized>(model: &M, train_dt: f64, d: DVec3, dv: DVec3, c: ClassFrame) -> (DVec3, DVec3) {
+pub fn superposed_term<M: SpringModel + ?Sized>(
+    model: &M,
+    train_dt: f64,
+    d: DVec3,
+    dv: DVec3,
+    c: ClassFrame,
+) -> (DVec3, DVec3) {
     let (u, e) = frame(d, c);
     let w = c.scale * dv.dot(u);
     let [de, dvel] = model.predict(e, w);
