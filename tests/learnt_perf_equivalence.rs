@@ -41,7 +41,7 @@ fn model(sys: &System, dt: f64) -> LinearSpring {
     m
 }
 
-/// A nonlinear model (no `as_linear`): the generic kernels.
+/// A nonlinear model (not affine): the generic kernels.
 #[derive(Debug, Clone, Copy)]
 struct Cubic(LinearSpring);
 

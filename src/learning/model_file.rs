@@ -142,10 +142,6 @@ impl SpringModel for LoadedModel {
     fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
         self.model.predict_batch(e, v, de, dv);
     }
-
-    fn as_linear(&self) -> Option<&LinearSpring> {
-        self.model.as_linear()
-    }
 }
 
 /// Reads and checks a model file of any kind in [`KINDS`].

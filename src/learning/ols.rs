@@ -183,11 +183,6 @@ impl SpringModel for LinearFit {
     fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
         self.spring.predict_batch(e, v, de, dv);
     }
-
-    #[inline]
-    fn as_linear(&self) -> Option<&LinearSpring> {
-        Some(&self.spring)
-    }
 }
 
 impl From<LinearFit> for LinearSpring {

@@ -74,11 +74,6 @@ impl SpringModel for LinearSpring {
             *dv = g[0] + g[1] * e + g[2] * v;
         }
     }
-
-    #[inline]
-    fn as_linear(&self) -> Option<&LinearSpring> {
-        Some(self)
-    }
 }
 
 #[cfg(test)]

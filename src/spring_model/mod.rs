@@ -70,12 +70,6 @@ pub trait SpringModel: Send + Sync {
             [*de, *dv] = self.predict(*e, *v);
         }
     }
-
-    /// The model as a borrowed [`LinearSpring`], for a model that stores one. Prefer
-    /// [`SpringModel::affine`], which any affine model provides; `None` by default.
-    fn as_linear(&self) -> Option<&LinearSpring> {
-        None
-    }
 }
 
 /// Panics unless the slices of a [`SpringModel::predict_batch`] have one length.
@@ -113,11 +107,6 @@ macro_rules! delegate_spring_model {
             #[inline]
             fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
                 (**self).predict_batch(e, v, de, dv)
-            }
-
-            #[inline]
-            fn as_linear(&self) -> Option<&LinearSpring> {
-                (**self).as_linear()
             }
         }
     };
@@ -191,7 +180,6 @@ mod tests {
         let linear = fitted();
         let boxed: Box<dyn SpringModel> = Box::new(linear);
         assert_eq!(boxed.affine(), Some(linear));
-        assert_eq!(boxed.as_linear(), Some(&linear));
         let shared: Arc<dyn SpringModel> = Arc::new(linear);
         assert_eq!(shared.affine(), Some(linear));
         assert_eq!(boxed.frame(), linear.frame);
@@ -225,7 +213,6 @@ mod tests {
             }
         }
         assert_eq!(models[1].affine(), None);
-        assert!(models[1].as_linear().is_none());
     }
 
     #[test]

@@ -42,7 +42,7 @@
 //! once, with the predictions of both of its ends, into a per-spring buffer that each particle
 //! gathers in adjacency order ([`Strategy::PerSpring`]), or, for scenes whose buffer leaves the
 //! cache, each particle evaluates its own springs ([`Strategy::PerParticle`]); stage 3 is
-//! fused into the gather. A [`crate::learning::LinearSpring`] runs AVX2 kernels. All give the
+//! fused into the gather. A [`crate::spring_model::LinearSpring`] runs AVX2 kernels. All give the
 //! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
 use super::engine::{FastStepper, StepMethod, Strategy};
@@ -52,7 +52,7 @@ use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, AveragedBlock, ClassFrame, ClassFrames};
 use super::Stepper;
 use crate::error::Result;
-use crate::learning::SpringModel;
+use crate::spring_model::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -119,7 +119,7 @@ impl<M: SpringModel> StepMethod for AveragedMethod<M> {
     type Scratch = AveragedScratch;
 
     fn check_dt(&self, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)
+        crate::spring_model::check_training_dt(self.model.frame().dt, dt)
     }
 
     fn stencil(&self, system: &System, grid: &GridStencil) -> AveragedStencil {
@@ -285,7 +285,7 @@ impl<M: SpringModel> Stepper for SimpleLearntAveraged<M> {
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)?;
+        crate::spring_model::check_training_dt(self.model.frame().dt, dt)?;
         self.dx.resize(system.len(), DVec3::ZERO);
         self.dv.resize(system.len(), DVec3::ZERO);
         Ok(())
@@ -447,7 +447,7 @@ impl<M: SpringModel> RowMethod for AveragedRows<'_, M> {
         out: &mut [&mut [f64]],
         longest: Option<&mut f64>,
     ) -> bool {
-        let Some(linear) = self.model.as_linear() else { return false };
+        let Some(linear) = self.model.affine() else { return false };
         let term = wide::Averaged { model: linear.coefficients, frame: self.frames[direction] };
         // SAFETY: the CPU has AVX-512F (this method's contract).
         unsafe { super::spring_rows_avx512::spring_row(&term, a, b, a_cols, b_first, out, longest) }
@@ -555,7 +555,7 @@ mod wide {
 
     /// The averaged terms of a linear model's springs of one class.
     pub struct Averaged {
-        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::learning::LinearSpring`]).
+        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::spring_model::LinearSpring`]).
         pub model: [[f64; 3]; 2],
         pub frame: ClassFrame,
     }

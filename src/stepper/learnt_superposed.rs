@@ -42,7 +42,7 @@
 //! into a per-spring buffer and
 //! each particle gathers `±` its terms in adjacency order ([`Strategy::PerSpring`]), or, for
 //! scenes whose buffer leaves the cache, each particle evaluates its own springs
-//! ([`Strategy::PerParticle`]); a [`crate::learning::LinearSpring`] runs AVX2 kernels. All
+//! ([`Strategy::PerParticle`]); a [`crate::spring_model::LinearSpring`] runs AVX2 kernels. All
 //! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
 
 use super::engine::{FastStepper, StepMethod, Strategy};
@@ -53,7 +53,7 @@ use super::learnt_frame::to_training_frame;
 use super::learnt_kernels::{self as lk, ClassFrame, ClassFrames, SuperposedBlock};
 use super::Stepper;
 use crate::error::Result;
-use crate::learning::SpringModel;
+use crate::spring_model::SpringModel;
 use crate::system::System;
 use glam::DVec3;
 use rayon::prelude::*;
@@ -135,7 +135,7 @@ impl<M: SpringModel> StepMethod for SuperposedMethod<M> {
     type Scratch = SuperposedScratch;
 
     fn check_dt(&self, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)
+        crate::spring_model::check_training_dt(self.model.frame().dt, dt)
     }
 
     fn stencil(&self, _system: &System, grid: &GridStencil) -> Vec<ClassFrame> {
@@ -255,7 +255,7 @@ impl<M: SpringModel> Stepper for SimpleLearntSuperposed<M> {
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
-        crate::learning::check_dt(self.model.frame().dt, dt)?;
+        crate::spring_model::check_training_dt(self.model.frame().dt, dt)?;
         self.dx.resize(system.len(), DVec3::ZERO);
         self.dv.resize(system.len(), DVec3::ZERO);
         Ok(())
@@ -346,7 +346,7 @@ impl<M: SpringModel> RowMethod for SuperposedRows<'_, M> {
         out: &mut [&mut [f64]],
         longest: Option<&mut f64>,
     ) -> bool {
-        let Some(linear) = self.model.as_linear() else { return false };
+        let Some(linear) = self.model.affine() else { return false };
         let term =
             wide::Superposed { model: linear.coefficients, train_dt: self.train_dt, frame: self.frames[direction] };
         // SAFETY: the CPU has AVX-512F (this method's contract).
@@ -460,7 +460,7 @@ mod wide {
 
     /// The superposed terms of a linear model's springs of one class.
     pub struct Superposed {
-        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::learning::LinearSpring`]).
+        /// `[Δe, Δv]` rows of `[intercept, e, v]` ([`crate::spring_model::LinearSpring`]).
         pub model: [[f64; 3]; 2],
         pub train_dt: f64,
         pub frame: ClassFrame,

@@ -174,7 +174,7 @@ impl Assembly {
 
     /// The stepper of this assembly for `model`.
     #[must_use]
-    pub fn stepper<M: crate::learning::SpringModel + 'static>(self, model: M) -> Box<dyn Stepper> {
+    pub fn stepper<M: crate::spring_model::SpringModel + 'static>(self, model: M) -> Box<dyn Stepper> {
         match self {
             Assembly::Averaged => Box::new(LearntAveraged::new(model)),
             Assembly::Superposed => Box::new(LearntSuperposed::new(model)),

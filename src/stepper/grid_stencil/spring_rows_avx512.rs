@@ -83,7 +83,7 @@ pub fn sub3(a: [V; 3], b: [V; 3]) -> [V; 3] {
     [sub(a[0], b[0]), sub(a[1], b[1]), sub(a[2], b[2])]
 }
 
-/// `(r₀ + r_e e) + r_v w`, as [`crate::learning::LinearSpring`] predicts a row.
+/// `(r₀ + r_e e) + r_v w`, as [`crate::spring_model::LinearSpring`] predicts a row.
 #[inline]
 #[target_feature(enable = "avx512f")]
 pub fn predict(r: [f64; 3], e: V, w: V) -> V {
