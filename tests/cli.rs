@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 success, 1 error, 2 invalid command line, 3 diverged. No error prints a
 //! panic or a backtrace.
+#![cfg(feature = "cli")]
 
 use regcloth::system::Topology;
 use regcloth::{scene, Trajectory};

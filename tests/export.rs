@@ -1,4 +1,5 @@
 //! The exporters' files decode back and hold what they claim: PNG, GIF, OBJ, GLB, HTML.
+#![cfg(feature = "cli")]
 
 use glam::DVec3;
 use regcloth::export::gif::{render_gif, sample_frames, AnimationSettings};

@@ -1,4 +1,5 @@
 //! The learning pipeline: data from the spring1d reference, OLS, files, errors, CLI.
+#![cfg(feature = "cli")]
 
 use regcloth::learning::dataset::{read_samples, sidecar_path, write_csv};
 use regcloth::learning::{

@@ -1,5 +1,6 @@
 //! `regcloth generate` and `regcloth fit` refuse bad input with a clear error (exit 1), never a
 //! panic or an abort, and `generate` leaves no partial output.
+#![cfg(feature = "cli")]
 
 use std::path::Path;
 use std::process::Command;

@@ -1,4 +1,5 @@
 //! `regcloth compare`, `measure` and `simulate --model` end to end.
+#![cfg(feature = "cli")]
 
 use std::process::Command;
 

@@ -1,6 +1,7 @@
 //! `regcloth measure` and `compare` failures end to end: a diverged measurement is an error
 //! (exit 3) that names the step and the particle, never a NaN stiffness; a failed Newton
 //! settle says what failed; errors name the command-line flag and the run that failed.
+#![cfg(feature = "cli")]
 
 use std::process::{Command, Output};
 

@@ -1,5 +1,6 @@
 //! `regcloth bench`: the JSON lines carry the documented fields; bad flags are clear errors.
 //! No timing is asserted.
+#![cfg(feature = "cli")]
 
 use std::process::Command;
 
