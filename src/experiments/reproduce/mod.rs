@@ -213,37 +213,50 @@ pub fn run(cfg: &ReproduceConfig, parts: &[Part], out: &Path, progress: &mut Pro
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let start = Instant::now();
     let mut ctx = Ctx { cfg, out, progress };
-    let mut sections: Vec<(Section, f64)> = Vec::new();
-    let want = |p: Part| parts.contains(&p);
-    if want(Part::Table1) {
+    let sections = run_parts(&mut ctx, parts)?;
+    let seconds = start.elapsed().as_secs_f64();
+    write_report(cfg, parts, out, seconds, &sections)
+}
+
+/// Runs the selected parts in report order, each computing its results and then writing its
+/// files: the finished sections with their wall-clock times, s.
+fn run_parts(ctx: &mut Ctx<'_, '_>, parts: &[Part]) -> Result<Vec<(Section, f64)>> {
+    fn timed(f: impl FnOnce() -> Result<Section>) -> Result<(Section, f64)> {
         let t = Instant::now();
-        let s = table1::run(&mut ctx)?;
-        sections.push((s, t.elapsed().as_secs_f64()));
+        let s = f()?;
+        Ok((s, t.elapsed().as_secs_f64()))
+    }
+    let want = |p: Part| parts.contains(&p);
+    let mut sections = Vec::new();
+    if want(Part::Table1) {
+        sections.push(timed(|| table1::compute(ctx).and_then(|r| table1::write(ctx, &r)))?);
     }
     if want(Part::Table2) || want(Part::Figure2) {
-        let t = Instant::now();
-        let s = table2::run(&mut ctx)?;
-        sections.push((s, t.elapsed().as_secs_f64()));
+        sections.push(timed(|| table2::compute(ctx).and_then(|r| table2::write(ctx, &r)))?);
     }
     if want(Part::Table3) {
-        let t = Instant::now();
-        let s = table3::run(&mut ctx)?;
-        sections.push((s, t.elapsed().as_secs_f64()));
+        sections.push(timed(|| table3::compute(ctx).and_then(|r| table3::write(ctx, &r)))?);
     }
     if want(Part::Figure3) {
-        let t = Instant::now();
-        let s = figure3::run(&mut ctx)?;
-        sections.push((s, t.elapsed().as_secs_f64()));
+        sections.push(timed(|| figure3::compute(ctx).and_then(|r| figure3::write(ctx, &r)))?);
     }
     if want(Part::Stability) {
-        let t = Instant::now();
-        let s = stability::run(&mut ctx)?;
-        sections.push((s, t.elapsed().as_secs_f64()));
+        sections.push(timed(|| stability::compute(ctx).and_then(|r| stability::write(ctx, &r)))?);
     }
-    let seconds = start.elapsed().as_secs_f64();
-    let mut blocks = intro(cfg, parts, seconds, &sections);
+    Ok(sections)
+}
+
+/// Writes `report.md` and `report.html` from the finished sections; returns the run's summary.
+fn write_report(
+    cfg: &ReproduceConfig,
+    parts: &[Part],
+    out: &Path,
+    seconds: f64,
+    sections: &[(Section, f64)],
+) -> Result<Summary> {
+    let mut blocks = intro(cfg, parts, seconds, sections);
     let mut files = Vec::new();
-    for (s, _) in &sections {
+    for (s, _) in sections {
         blocks.extend(s.blocks.iter().cloned());
         files.extend(s.files.iter().map(|f| out.join(f)));
     }

@@ -11,7 +11,7 @@
 //! [`DivergenceGuard`]: crate::DivergenceGuard
 
 use super::report::{num, table, write_csv, write_json, Block};
-use super::{plot, scene_system, train, Ctx, Section};
+use super::{plot, scene_system, train, Ctx, ReproduceConfig, Section, StabilityConfig};
 use crate::error::{Error, Result};
 use crate::learning::{LinearSpring, TrainingFrame};
 use crate::stepper::{Assembly, Integrator, Stepper};
@@ -177,11 +177,32 @@ pub fn round_sig(v: f64, sig: i32) -> f64 {
     (v * p).round() / p
 }
 
-pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+/// The four steppers of the sweep, by their names in `stability.csv`.
+const METHODS: [&str; 4] = ["msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"];
+
+/// Everything the stability sweep computes.
+pub(crate) struct Results {
+    /// The stiffnesses of the sweep (log-spaced, 6 significant digits), N/m.
+    pub ks: Vec<f64>,
+    /// The rows of `stability.csv`, Δt by Δt, k by k, stepper by stepper.
+    pub rows: Vec<Row>,
+    /// Cells that used the exact coefficients instead of a fitted model.
+    pub analytic_used: usize,
+    /// Largest relative deviation of a used fit from the exact map.
+    pub worst_fit: f64,
+    /// λmax of the cloth's stiffness matrix per unit k.
+    pub mu: f64,
+    /// The Gershgorin bound of the same matrix.
+    pub gersh: f64,
+    /// The largest valence of the cloth.
+    pub max_valence: usize,
+}
+
+/// Runs every stepper on every (k, Δt) cell of the sweep.
+pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
     let cfg = ctx.cfg;
     let st = &cfg.stability;
     let ks: Vec<f64> = cfg.stability_stiffness().into_iter().map(|k| round_sig(k, 6)).collect();
-    let methods = ["msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"];
     let total = (ks.len() * st.dts.len()) as u64;
     let mut done = 0;
     let mut rows = Vec::new();
@@ -190,44 +211,78 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     for &dt in &st.dts {
         for &k in &ks {
             let sys = scene_system(&st.scene, k, st.damping)?;
-            // The fitted model where the 1D training data are usable (the fit then equals the
-            // exact map); the exact coefficients where the 1D reference itself diverges.
-            let fitted = train(cfg, &[k], dt, st.damping).ok().and_then(|mut f| {
-                let dev = super::fit_deviation(&f[0]);
-                (dev.is_finite() && dev < 1e-6).then(|| {
-                    worst_fit = worst_fit.max(dev);
-                    f.remove(0)
-                })
-            });
-            let model: LinearSpring = match fitted {
-                Some(f) => f.into(),
-                None => {
-                    analytic_used += 1;
-                    LinearSpring::analytic(k, st.damping, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 })
-                }
-            };
-            for method in methods {
-                let mk = || -> Box<dyn Stepper> {
-                    match method {
-                        "msm-semi-implicit" => Integrator::SemiImplicitEuler.stepper(),
-                        "msm-explicit" => Integrator::ExplicitEuler.stepper(),
-                        "learnt-averaged" => Assembly::Averaged.stepper(model),
-                        _ => Assembly::Superposed.stepper(model),
-                    }
-                };
-                let mut sim = Simulation::new(sys.clone(), mk(), dt)?;
-                let (stable, steps) = match sim.run(st.steps) {
-                    Ok(()) => (true, st.steps),
-                    Err(Error::Diverged(d)) => (false, d.step),
-                    Err(e) => return Err(e),
-                };
-                let rho = linear_spectral_radius(&sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
-                rows.push(Row { method: method.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
-            }
+            let model = cell_model(cfg, k, dt, &mut analytic_used, &mut worst_fit);
+            run_cell(st, &sys, k, dt, model, &mut rows)?;
             done += 1;
             ctx.tick("stability", done, total);
         }
     }
+    let probe = scene_system(&st.scene, 1.0, 0.0)?;
+    let (mu, gersh) = stiffness_matrix_max_eigenvalue(&probe);
+    let max_valence = (0..probe.len()).map(|p| probe.adjacency.valence(p)).max().unwrap_or(0);
+    Ok(Results { ks, rows, analytic_used, worst_fit, mu, gersh, max_valence })
+}
+
+/// The learnt spring of the cell (k, Δt), counting the cells that need the exact
+/// coefficients and the worst deviation of a fit that is used.
+fn cell_model(cfg: &ReproduceConfig, k: f64, dt: f64, analytic_used: &mut usize, worst_fit: &mut f64) -> LinearSpring {
+    let st = &cfg.stability;
+    // The fitted model where the 1D training data are usable (the fit then equals the
+    // exact map); the exact coefficients where the 1D reference itself diverges.
+    let fitted = train(cfg, &[k], dt, st.damping).ok().and_then(|mut f| {
+        let dev = super::fit_deviation(&f[0]);
+        (dev.is_finite() && dev < 1e-6).then(|| {
+            *worst_fit = worst_fit.max(dev);
+            f.remove(0)
+        })
+    });
+    match fitted {
+        Some(f) => f.into(),
+        None => {
+            *analytic_used += 1;
+            LinearSpring::analytic(k, st.damping, TrainingFrame { dt, mass: 1.0, rest_length: 1.0 })
+        }
+    }
+}
+
+/// Runs every stepper on the cell (k, Δt) and appends its rows.
+fn run_cell(
+    st: &StabilityConfig,
+    sys: &System,
+    k: f64,
+    dt: f64,
+    model: LinearSpring,
+    rows: &mut Vec<Row>,
+) -> Result<()> {
+    for method in METHODS {
+        let mk = || -> Box<dyn Stepper> {
+            match method {
+                "msm-semi-implicit" => Integrator::SemiImplicitEuler.stepper(),
+                "msm-explicit" => Integrator::ExplicitEuler.stepper(),
+                "learnt-averaged" => Assembly::Averaged.stepper(model),
+                _ => Assembly::Superposed.stepper(model),
+            }
+        };
+        let mut sim = Simulation::new(sys.clone(), mk(), dt)?;
+        let (stable, steps) = match sim.run(st.steps) {
+            Ok(()) => (true, st.steps),
+            Err(Error::Diverged(d)) => (false, d.step),
+            Err(e) => return Err(e),
+        };
+        let rho = linear_spectral_radius(&sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
+        rows.push(Row { method: method.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
+    }
+    Ok(())
+}
+
+/// The semi-implicit Euler bound on k at `dt`: `4/(λmax Δt²)`.
+fn bound_k(mu: f64, dt: f64) -> f64 {
+    4.0 / (mu * dt * dt)
+}
+
+/// Writes the sweep's files and map and returns its section of the report.
+pub(crate) fn write(ctx: &Ctx<'_, '_>, r: &Results) -> Result<Section> {
+    let rows = &r.rows;
     write_csv(
         &ctx.out.join("stability.csv"),
         &["method", "k", "dt", "stable", "steps_completed"],
@@ -244,22 +299,28 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             })
             .collect::<Vec<_>>(),
     )?;
-    write_json(&ctx.out.join("stability.json"), &rows)?;
+    write_json(&ctx.out.join("stability.json"), rows)?;
+    plot_map(ctx, r)?;
+    Ok(Section {
+        title: "Stability".into(),
+        blocks: blocks(&ctx.cfg.stability, r),
+        files: vec!["stability.csv".into(), "stability.json".into(), "stability.png".into(), "stability.svg".into()],
+    })
+}
 
-    let probe = scene_system(&st.scene, 1.0, 0.0)?;
-    let (mu, gersh) = stiffness_matrix_max_eigenvalue(&probe);
-    let max_valence = (0..probe.len()).map(|p| probe.adjacency.valence(p)).max().unwrap_or(0);
-    let bound_k = |dt: f64| 4.0 / (mu * dt * dt);
+/// The stability map, one panel per stepper, with the semi-implicit bound.
+fn plot_map(ctx: &Ctx<'_, '_>, r: &Results) -> Result<()> {
+    let (st, ks, rows, mu) = (&ctx.cfg.stability, &r.ks, &r.rows, r.mu);
     let (dmin, dmax) = st.dts.iter().fold((f64::INFINITY, 0.0_f64), |(a, b), &d| (a.min(d), b.max(d)));
     let (lx0, lx1) = (ks[0].log10() - 0.3, ks[ks.len() - 1].log10() + 0.3);
     let (ly0, ly1) = (dmin.log10() - 0.2, dmax.log10() + 0.2);
     let curve: Vec<(f64, f64)> = (0..=60)
         .map(|i| {
             let ld = ly0 + (ly1 - ly0) * i as f64 / 60.0;
-            (bound_k(10f64.powf(ld)).log10(), ld)
+            (bound_k(mu, 10f64.powf(ld)).log10(), ld)
         })
         .collect();
-    let charts: Vec<plot::ClassMap> = methods
+    let charts: Vec<plot::ClassMap> = METHODS
         .iter()
         .map(|&m| plot::ClassMap {
             title: m.into(),
@@ -278,18 +339,27 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             log_y: true,
         })
         .collect();
-    plot::save(&plot::Panels { charts, cols: 2 }, ctx.out, "stability", (1000, 800))?;
+    plot::save(&plot::Panels { charts, cols: 2 }, ctx.out, "stability", (1000, 800))
+}
 
-    // Largest stable k per method and Δt; agreement with the linearised spectral radius.
+/// Largest stable k per stepper and Δt.
+fn best_rows(st: &StabilityConfig, r: &Results) -> Vec<Vec<String>> {
     let mut best_rows = Vec::new();
     for &dt in &st.dts {
-        let mut row = vec![num(dt, 3), num(bound_k(dt), 4)];
-        for m in methods {
-            let best = rows.iter().filter(|r| r.method == m && r.dt == dt && r.stable).map(|r| r.k).fold(0.0, f64::max);
+        let mut row = vec![num(dt, 3), num(bound_k(r.mu, dt), 4)];
+        for m in METHODS {
+            let best =
+                r.rows.iter().filter(|r| r.method == m && r.dt == dt && r.stable).map(|r| r.k).fold(0.0, f64::max);
             row.push(if best > 0.0 { num(best, 4) } else { "none".into() });
         }
         best_rows.push(row);
     }
+    best_rows
+}
+
+/// Agreement of the runs with the linearised spectral radius: the count of runs it predicts,
+/// and the first exceptions.
+fn linear_check(rows: &[Row]) -> (usize, Vec<String>) {
     let agree = rows
         .iter()
         .filter(|r| r.spectral_radius.is_finite())
@@ -310,8 +380,16 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         })
         .collect();
     disagree.truncate(8);
+    (agree, disagree)
+}
+
+/// The section's text.
+fn blocks(st: &StabilityConfig, r: &Results) -> Vec<Block> {
+    let Results { ks, rows, analytic_used, worst_fit, mu, gersh, max_valence } = r;
+    let best_rows = best_rows(st, r);
+    let (agree, disagree) = linear_check(rows);
     let (b_sie, b_avg) = (spring_bound(false), spring_bound(true));
-    let mut blocks = vec![
+    vec![
         Block::Heading("Stability at high stiffness".into()),
         Block::Para(format!(
             "`{}` hanging under gravity, c = {} N·s/m, {} log-spaced k from {} to {} N/m × Δt ∈ {{{}}} s, {} steps per \
@@ -358,15 +436,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              Explicit Euler is unstable for an undamped oscillator at any Δt; with this small damping it diverges \
              except at the smallest k·Δt² (c = 1 N·s/m here)."
         )),
-    ];
-    if analytic_used == 0 {
-        blocks.retain(|_| true);
-    }
-    Ok(Section {
-        title: "Stability".into(),
-        blocks,
-        files: vec!["stability.csv".into(), "stability.json".into(), "stability.png".into(), "stability.svg".into()],
-    })
+    ]
 }
 
 #[cfg(test)]

@@ -12,8 +12,9 @@ use super::report::{num, opt, table, write_csv, write_json, Block};
 use super::{
     averaged_fixed_point_stiffness, fit_deviation, measure, paper_value, plot, scene_system, train, Ctx, Section,
 };
-use super::{PAPER_K, PAPER_TABLE1};
+use super::{ReproduceConfig, PAPER_K, PAPER_TABLE1};
 use crate::error::Result;
+use crate::experiments::stiffness::StiffnessStats;
 use crate::stepper::{Assembly, Integrator};
 
 /// One row of `table1.csv`.
@@ -68,24 +69,104 @@ pub fn weighted_line_fit(x: &[f64], y: &[f64], w: &[f64]) -> (f64, f64, f64) {
     (a, b, r2)
 }
 
-pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
-    let cfg = ctx.cfg;
-    let sc = &cfg.search;
+/// The (Δt, c) least-squares search against the paper's Table 1.
+pub(crate) struct Search {
+    /// Δt of the coarse grid's columns, s.
+    pub dts: Vec<f64>,
+    /// c of the coarse grid's rows, N·s/m.
+    pub cs: Vec<f64>,
+    /// log10 of the residual on the coarse grid, indexed `[c][Δt]`.
+    pub grid: Vec<Vec<f64>>,
+    /// Every point evaluated, coarse grid first: `(Δt, c, residual)`.
+    pub points: Vec<(f64, f64, f64)>,
+    /// The best point found: `(residual, Δt, c)`.
+    pub best: (f64, f64, f64),
+}
+
+/// The straight line `1 − k/k_learnt = a + b k` through the paper's Table 1.
+pub(crate) struct PaperLine {
+    /// Intercept `cΔt/2`.
+    pub a: f64,
+    /// Slope `Δt²/2`.
+    pub b: f64,
+    /// Coefficient of determination.
+    pub r2: f64,
+    /// Δt of the slope, s.
+    pub dt: f64,
+    /// c of the intercept, N·s/m.
+    pub c: f64,
+}
+
+/// One stiffness of the table at the configured (Δt, c).
+pub(crate) struct Entry {
+    /// Spring stiffness, N/m.
+    pub k: f64,
+    /// Stiffness of the fitted spring (its Δv row), N/m.
+    pub fitted_k: f64,
+    /// Largest relative deviation of the fit from the exact map.
+    pub fit_dev: f64,
+    /// The reference semi-implicit spring.
+    pub msm: StiffnessStats,
+    /// The averaged learnt spring.
+    pub averaged: StiffnessStats,
+    /// The superposed learnt spring.
+    pub superposed: StiffnessStats,
+    /// The paper's learnt k at this stiffness.
+    pub paper: Option<f64>,
+}
+
+/// Everything Table 1 computes.
+pub(crate) struct Results {
+    /// The (Δt, c) search.
+    pub search: Search,
+    /// The line through the paper's table.
+    pub line: PaperLine,
+    /// One entry per configured stiffness.
+    pub entries: Vec<Entry>,
+    /// The rows of `table1.csv`.
+    pub rows: Vec<Row>,
+}
+
+/// Runs the search and measures the table.
+pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
+    let search = search(ctx)?;
+    let line = paper_line();
+    let entries = measure_table(ctx)?;
+    let mut rows = Vec::new();
+    for e in &entries {
+        for (method, s, p) in
+            [("msm", &e.msm, None), ("averaged", &e.averaged, e.paper), ("superposed", &e.superposed, None)]
+        {
+            rows.push(Row {
+                k: e.k,
+                method: method.into(),
+                k_measured_mean: s.mean,
+                k_measured_std: s.std,
+                paper_k_learnt: p,
+            });
+        }
+    }
+    Ok(Results { search, line, entries, rows })
+}
+
+/// The coarse grid over the search box, then 5×5 grids around the best point, halving the
+/// box each round.
+fn search(ctx: &mut Ctx<'_, '_>) -> Result<Search> {
+    let sc = &ctx.cfg.search;
     let label = "table1 search";
-    // Coarse grid.
     let n = sc.grid;
     let total = (n * n + sc.refine * 25) as u64;
     let mut done = 0;
     let dts: Vec<f64> = (0..n).map(|i| sc.dt_min + (sc.dt_max - sc.dt_min) * i as f64 / (n - 1) as f64).collect();
     let cs: Vec<f64> = (0..n).map(|i| sc.c_min + (sc.c_max - sc.c_min) * i as f64 / (n - 1) as f64).collect();
     let mut grid = vec![vec![0.0; n]; n];
-    let mut search_rows = Vec::new();
+    let mut points = Vec::new();
     let mut best = (f64::INFINITY, 0.0, 0.0);
     for (ic, &c) in cs.iter().enumerate() {
         for (id, &dt) in dts.iter().enumerate() {
             let r = residual(ctx, dt, c)?;
             grid[ic][id] = r.log10();
-            search_rows.push(vec![format!("{dt}"), format!("{c}"), format!("{r:e}")]);
+            points.push((dt, c, r));
             if r < best.0 {
                 best = (r, dt, c);
             }
@@ -93,7 +174,6 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             ctx.tick(label, done, total);
         }
     }
-    // Refinement: 5×5 grids around the best point, halving the box each round.
     let (mut hd, mut hc) = ((sc.dt_max - sc.dt_min) / (n - 1) as f64, (sc.c_max - sc.c_min) / (n - 1) as f64);
     for _ in 0..sc.refine {
         let (_, bd, bc) = best;
@@ -103,7 +183,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 let c = (bc + hc * (j as f64 - 2.0) / 2.0).max(0.0);
                 if dt > 0.0 {
                     let r = residual(ctx, dt, c)?;
-                    search_rows.push(vec![format!("{dt}"), format!("{c}"), format!("{r:e}")]);
+                    points.push((dt, c, r));
                     if r < best.0 {
                         best = (r, dt, c);
                     }
@@ -115,71 +195,43 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         hd /= 2.0;
         hc /= 2.0;
     }
-    let (best_r, best_dt, best_c) = best;
-    write_csv(&ctx.out.join("table1_search.csv"), &["dt", "c", "rms_relative_residual"], &search_rows)?;
-    plot::save(
-        &plot::HeatMap {
-            title: "Table 1 search: log10 RMS relative residual vs paper".into(),
-            x_label: "Δt (s)".into(),
-            y_label: "c (N·s/m)".into(),
-            xs: dts.clone(),
-            ys: cs.clone(),
-            values: grid,
-            mark: Some((best_dt, best_c)),
-            value_label: "log10 resid.".into(),
-        },
-        ctx.out,
-        "table1_search",
-        (720, 520),
-    )?;
+    Ok(Search { dts, cs, grid, points, best })
+}
 
-    // The analytic line through the paper's table.
+/// The analytic line through the paper's table.
+fn paper_line() -> PaperLine {
     let y: Vec<f64> = PAPER_K.iter().zip(&PAPER_TABLE1).map(|(k, p)| 1.0 - k / p).collect();
     let (a, b, r2) = line_fit(&PAPER_K, &y);
-    let line_dt = (2.0 * b).sqrt();
-    let line_c = 2.0 * a / line_dt;
+    let dt = (2.0 * b).sqrt();
+    PaperLine { a, b, r2, dt, c: 2.0 * a / dt }
+}
 
-    // The table at the configured (rounded) defaults.
+/// The table at the configured (rounded) defaults.
+fn measure_table(ctx: &mut Ctx<'_, '_>) -> Result<Vec<Entry>> {
+    let cfg = ctx.cfg;
     let (dt, c) = (cfg.dt, cfg.damping);
     let fits = train(cfg, &cfg.stiffness, dt, c)?;
-    let mut rows = Vec::new();
-    let mut md_rows = Vec::new();
-    let label = "table1";
+    let mut entries = Vec::new();
     let total = cfg.stiffness.len() as u64;
     for (i, (fit, &k)) in fits.into_iter().zip(&cfg.stiffness).enumerate() {
         let sys = scene_system("spring1d", k, c)?;
         let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-        let dev = fit_deviation(&fit);
-        let learnt_k = fit.spring.stiffness();
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-        let sup = measure(&sys, Assembly::Superposed.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let fit_dev = fit_deviation(&fit);
+        let fitted_k = fit.spring.stiffness();
+        let averaged = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let superposed = measure(&sys, Assembly::Superposed.stepper(fit).as_mut(), dt, &cfg.forces)?;
         let paper = paper_value(&PAPER_TABLE1, k);
-        for (method, s, p) in [("msm", &msm, None), ("averaged", &avg, paper), ("superposed", &sup, None)] {
-            rows.push(Row {
-                k,
-                method: method.into(),
-                k_measured_mean: s.mean,
-                k_measured_std: s.std,
-                paper_k_learnt: p,
-            });
-        }
-        let formula = averaged_fixed_point_stiffness(k, c, dt);
-        md_rows.push(vec![
-            num(k, 4),
-            num(learnt_k, 8),
-            format!("{dev:.1e}"),
-            num(msm.mean, 8),
-            num(avg.mean, 7),
-            format!("{:.1e}", avg.std),
-            num(formula, 7),
-            opt(paper, 7),
-            paper.map_or("–".into(), |p| format!("{:+.2} %", 100.0 * (avg.mean / p - 1.0))),
-            num(sup.mean, 9),
-            format!("{:.1e}", (sup.mean / k - 1.0).abs()),
-        ]);
-        ctx.tick(label, i as u64 + 1, total);
+        entries.push(Entry { k, fitted_k, fit_dev, msm, averaged, superposed, paper });
+        ctx.tick("table1", i as u64 + 1, total);
     }
-    let csv_rows: Vec<Vec<String>> = rows
+    Ok(entries)
+}
+
+/// Writes Table 1's files and returns its section of the report.
+pub(crate) fn write(ctx: &Ctx<'_, '_>, r: &Results) -> Result<Section> {
+    write_search(ctx, &r.search)?;
+    let csv_rows: Vec<Vec<String>> = r
+        .rows
         .iter()
         .map(|r| {
             vec![
@@ -196,9 +248,51 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         &["k", "method", "k_measured_mean", "k_measured_std", "paper_k_learnt"],
         &csv_rows,
     )?;
-    write_json(&ctx.out.join("table1.json"), &rows)?;
+    write_json(&ctx.out.join("table1.json"), &r.rows)?;
+    plot_excess(ctx, &r.rows)?;
+    let mut blocks = table_blocks(ctx.cfg, &r.entries);
+    blocks.extend(search_blocks(ctx.cfg, r));
+    Ok(Section {
+        title: "Table 1".into(),
+        blocks,
+        files: vec![
+            "table1.csv".into(),
+            "table1.json".into(),
+            "table1_search.csv".into(),
+            "table1.png".into(),
+            "table1.svg".into(),
+            "table1_search.png".into(),
+            "table1_search.svg".into(),
+        ],
+    })
+}
 
-    // Excess chart: paper, ours, formula.
+/// `table1_search.csv` and the heat map of the coarse grid.
+fn write_search(ctx: &Ctx<'_, '_>, s: &Search) -> Result<()> {
+    let rows: Vec<Vec<String>> =
+        s.points.iter().map(|(dt, c, r)| vec![format!("{dt}"), format!("{c}"), format!("{r:e}")]).collect();
+    write_csv(&ctx.out.join("table1_search.csv"), &["dt", "c", "rms_relative_residual"], &rows)?;
+    let (_, best_dt, best_c) = s.best;
+    plot::save(
+        &plot::HeatMap {
+            title: "Table 1 search: log10 RMS relative residual vs paper".into(),
+            x_label: "Δt (s)".into(),
+            y_label: "c (N·s/m)".into(),
+            xs: s.dts.clone(),
+            ys: s.cs.clone(),
+            values: s.grid.clone(),
+            mark: Some((best_dt, best_c)),
+            value_label: "log10 resid.".into(),
+        },
+        ctx.out,
+        "table1_search",
+        (720, 520),
+    )
+}
+
+/// Excess chart: paper, ours, formula.
+fn plot_excess(ctx: &Ctx<'_, '_>, rows: &[Row]) -> Result<()> {
+    let (dt, c) = (ctx.cfg.dt, ctx.cfg.damping);
     let excess = |method: &str| -> Vec<(f64, f64)> {
         rows.iter().filter(|r| r.method == method).map(|r| (r.k, 100.0 * (r.k_measured_mean / r.k - 1.0))).collect()
     };
@@ -233,10 +327,31 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         ctx.out,
         "table1",
         (720, 460),
-    )?;
+    )
+}
 
-    let paper_err_1000 = 100.0 * (PAPER_TABLE1[4] / 1000.0 - 1.0);
-    let mut blocks = vec![
+/// One line of the report's table.
+fn md_row(cfg: &ReproduceConfig, e: &Entry) -> Vec<String> {
+    let (k, avg, sup) = (e.k, &e.averaged, &e.superposed);
+    vec![
+        num(k, 4),
+        num(e.fitted_k, 8),
+        format!("{:.1e}", e.fit_dev),
+        num(e.msm.mean, 8),
+        num(avg.mean, 7),
+        format!("{:.1e}", avg.std),
+        num(averaged_fixed_point_stiffness(k, cfg.damping, cfg.dt), 7),
+        opt(e.paper, 7),
+        e.paper.map_or("–".into(), |p| format!("{:+.2} %", 100.0 * (avg.mean / p - 1.0))),
+        num(sup.mean, 9),
+        format!("{:.1e}", (sup.mean / k - 1.0).abs()),
+    ]
+}
+
+/// The table at the defaults and where its excess comes from.
+fn table_blocks(cfg: &ReproduceConfig, entries: &[Entry]) -> Vec<Block> {
+    let (dt, c) = (cfg.dt, cfg.damping);
+    vec![
         Block::Heading("Table 1: a single learnt spring".into()),
         Block::Para(format!(
             "The `spring1d` scene (m = 1, one spring to a fixed anchor), loads F = {} N, Δt = {dt} s, c = {c} N·s/m. \
@@ -261,7 +376,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 "superposed k",
                 "|sup/k − 1|",
             ],
-            md_rows,
+            entries.iter().map(|e| md_row(cfg, e)).collect(),
         ),
         Block::Image { stem: "table1".into(), caption: "Excess of the learnt stiffness over k: paper, ours (averaged), the fixed-point formula, and the superposed assembly (zero).".into() },
         Block::Sub("Where the excess comes from".into()),
@@ -276,6 +391,17 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              tolerance."
                 .into(),
         ),
+    ]
+}
+
+/// Which (Δt, c) the paper used: the line, the search, and the paper's own error claim.
+fn search_blocks(cfg: &ReproduceConfig, r: &Results) -> Vec<Block> {
+    let sc = &cfg.search;
+    let n = sc.grid;
+    let (best_r, best_dt, best_c) = r.search.best;
+    let PaperLine { a, b, r2, dt: line_dt, c: line_c } = r.line;
+    let paper_err_1000 = 100.0 * (PAPER_TABLE1[4] / 1000.0 - 1.0);
+    vec![
         Block::Sub("Which Δt and damping did the paper use?".into()),
         Block::Para(format!(
             "The paper states neither. Since 1 − k/k_learnt = cΔt/2 + (Δt²/2)·k, a straight line through the \
@@ -320,23 +446,10 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              of {paper_err_1000:.1} % (0.51 % at k = 100). The σ column is consistent with the paper's σ < 1e-4: the \
              learnt spring is linear, so every load gives the same k."
         )),
-    ];
-    blocks.push(Block::Para(
-        "The superposed assembly applies the free flight once and sums the spring terms; for one spring it is the \
-         reference semi-implicit step to rounding, and its measured k equals k (last column)."
-            .into(),
-    ));
-    Ok(Section {
-        title: "Table 1".into(),
-        blocks,
-        files: vec![
-            "table1.csv".into(),
-            "table1.json".into(),
-            "table1_search.csv".into(),
-            "table1.png".into(),
-            "table1.svg".into(),
-            "table1_search.png".into(),
-            "table1_search.svg".into(),
-        ],
-    })
+        Block::Para(
+            "The superposed assembly applies the free flight once and sums the spring terms; for one spring it is the \
+             reference semi-implicit step to rounding, and its measured k equals k (last column)."
+                .into(),
+        ),
+    ]
 }

@@ -5,7 +5,7 @@
 //! curve per rope length, one panel per k.
 
 use super::report::{num, opt, table, write_csv, write_json, Block};
-use super::{measure, paper_value, plot, scene_system, train, Ctx, Section, PAPER_TABLE2};
+use super::{measure, paper_value, plot, scene_system, train, Ctx, ReproduceConfig, Section, PAPER_TABLE2};
 use crate::error::Result;
 use crate::experiments::stiffness::StiffnessStats;
 use crate::stepper::{Assembly, Integrator};
@@ -27,19 +27,42 @@ pub struct Row {
     pub paper_k_learnt: Option<f64>,
 }
 
-pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+/// One rope length and stiffness, measured under each stepper.
+pub(crate) struct Entry {
+    /// Rope nodes.
+    pub nodes: usize,
+    /// Spring stiffness, N/m.
+    pub k: f64,
+    /// The reference rope.
+    pub msm: StiffnessStats,
+    /// The averaged learnt rope.
+    pub averaged: StiffnessStats,
+    /// The superposed learnt rope.
+    pub superposed: StiffnessStats,
+    /// The paper's learnt k.
+    pub paper: Option<f64>,
+}
+
+/// Everything Table 2 and Figure 2 compute.
+pub(crate) struct Results {
+    /// One entry per rope length and stiffness, rope by rope.
+    pub entries: Vec<Entry>,
+    /// The rows of `table2.csv`.
+    pub rows: Vec<Row>,
+}
+
+/// Measures every rope under the reference and both learnt assemblies.
+pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
     let cfg = ctx.cfg;
     let (dt, c) = (cfg.dt, cfg.damping);
     let fits = train(cfg, &cfg.stiffness, dt, c)?;
     let mut rows = Vec::new();
-    let mut md_rows = Vec::new();
-    // per k: (nodes, averaged stats)
-    let mut curves: Vec<Vec<(usize, StiffnessStats)>> = vec![Vec::new(); cfg.stiffness.len()];
+    let mut entries = Vec::new();
     let total = (cfg.rope_nodes.len() * cfg.stiffness.len()) as u64;
     let mut done = 0;
     for &nodes in &cfg.rope_nodes {
         let paper_row = PAPER_TABLE2.iter().find(|(n, _)| *n == nodes).map(|(_, r)| r);
-        for (ik, (&k, fit)) in cfg.stiffness.iter().zip(&fits).enumerate() {
+        for (&k, fit) in cfg.stiffness.iter().zip(&fits) {
             let sys = scene_system(&format!("rope-{nodes}"), k, c).or_else(|_| {
                 let mut spec = crate::scene::builtin::rope(nodes);
                 if let Some(r) = spec.rope.as_mut() {
@@ -49,10 +72,12 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 spec.build()
             })?;
             let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-            let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-            let sup = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let averaged = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let superposed = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
             let paper = paper_row.and_then(|r| paper_value(r, k));
-            for (method, s, p) in [("msm", &msm, None), ("averaged", &avg, paper), ("superposed", &sup, None)] {
+            for (method, s, p) in
+                [("msm", &msm, None), ("averaged", &averaged, paper), ("superposed", &superposed, None)]
+            {
                 rows.push(Row {
                     nodes,
                     k,
@@ -62,23 +87,18 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                     paper_k_learnt: p,
                 });
             }
-            md_rows.push(vec![
-                nodes.to_string(),
-                num(k, 4),
-                num(msm.mean, 8),
-                num(avg.mean, 7),
-                format!("{:.1e}", avg.std),
-                opt(paper, 7),
-                paper.map_or("–".into(), |p| format!("{:+.2} %", 100.0 * (avg.mean / p - 1.0))),
-                num(sup.mean, 9),
-                format!("{:.1e}", (sup.mean / k - 1.0).abs()),
-            ]);
-            curves[ik].push((nodes, avg));
+            entries.push(Entry { nodes, k, msm, averaged, superposed, paper });
             done += 1;
             ctx.tick("table2", done, total);
         }
     }
-    let csv_rows: Vec<Vec<String>> = rows
+    Ok(Results { entries, rows })
+}
+
+/// Writes Table 2's files and Figure 2, and returns their section of the report.
+pub(crate) fn write(ctx: &Ctx<'_, '_>, r: &Results) -> Result<Section> {
+    let csv_rows: Vec<Vec<String>> = r
+        .rows
         .iter()
         .map(|r| {
             vec![
@@ -96,22 +116,40 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         &["nodes", "k", "method", "k_measured_mean", "k_measured_std", "paper_k_learnt"],
         &csv_rows,
     )?;
-    write_json(&ctx.out.join("table2.json"), &rows)?;
+    write_json(&ctx.out.join("table2.json"), &r.rows)?;
+    plot_figure2(ctx, &r.entries)?;
+    Ok(Section {
+        title: "Table 2 / Figure 2".into(),
+        blocks: blocks(ctx.cfg, r),
+        files: vec!["table2.csv".into(), "table2.json".into(), "figure2.png".into(), "figure2.svg".into()],
+    })
+}
 
-    let charts: Vec<plot::LineChart> = cfg
-        .stiffness
+/// Figure 2: one panel per k, one curve per rope length.
+fn plot_figure2(ctx: &Ctx<'_, '_>, entries: &[Entry]) -> Result<()> {
+    let ks = &ctx.cfg.stiffness;
+    let charts: Vec<plot::LineChart> = ks
         .iter()
-        .zip(&curves)
-        .map(|(&k, per_rope)| plot::LineChart {
+        .enumerate()
+        .map(|(ik, &k)| plot::LineChart {
             title: format!("k = {k}"),
             x_label: "force F (N)".into(),
             y_label: "|k_learnt − k| (N/m)".into(),
-            series: per_rope
+            // The entries are rope by rope, so every `ks.len()`-th one has this k.
+            series: entries
                 .iter()
+                .skip(ik)
+                .step_by(ks.len())
                 .enumerate()
-                .map(|(i, (nodes, s))| plot::Series {
-                    name: format!("{nodes} nodes"),
-                    points: s.forces.iter().zip(&s.stiffness).map(|(&f, &km)| (f, (km - k).abs())).collect(),
+                .map(|(i, e)| plot::Series {
+                    name: format!("{} nodes", e.nodes),
+                    points: e
+                        .averaged
+                        .forces
+                        .iter()
+                        .zip(&e.averaged.stiffness)
+                        .map(|(&f, &km)| (f, (km - k).abs()))
+                        .collect(),
                     color: i,
                     markers: true,
                 })
@@ -122,8 +160,29 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         .collect();
     let cols = charts.len().min(3);
     let rows_n = charts.len().div_ceil(cols.max(1)) as u32;
-    plot::save(&plot::Panels { charts, cols }, ctx.out, "figure2", (420 * cols as u32, 320 * rows_n))?;
+    plot::save(&plot::Panels { charts, cols }, ctx.out, "figure2", (420 * cols as u32, 320 * rows_n))
+}
 
+/// One line of the report's table.
+fn md_row(e: &Entry) -> Vec<String> {
+    let (k, avg, sup) = (e.k, &e.averaged, &e.superposed);
+    vec![
+        e.nodes.to_string(),
+        num(k, 4),
+        num(e.msm.mean, 8),
+        num(avg.mean, 7),
+        format!("{:.1e}", avg.std),
+        opt(e.paper, 7),
+        e.paper.map_or("–".into(), |p| format!("{:+.2} %", 100.0 * (avg.mean / p - 1.0))),
+        num(sup.mean, 9),
+        format!("{:.1e}", (sup.mean / k - 1.0).abs()),
+    ]
+}
+
+/// The section's text: the table, the excess per rope length, Figure 2.
+fn blocks(cfg: &ReproduceConfig, r: &Results) -> Vec<Block> {
+    let (dt, c) = (cfg.dt, cfg.damping);
+    let rows = &r.rows;
     // The averaged excess per rope length.
     let mean_ratio = |nodes: usize| -> f64 {
         let v: Vec<f64> = rows
@@ -134,7 +193,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         v.iter().sum::<f64>() / v.len() as f64
     };
     let ratios = cfg.rope_nodes.iter().map(|&n| format!("{n} nodes: {:.4}", mean_ratio(n))).collect::<Vec<_>>();
-    let blocks = vec![
+    vec![
         Block::Heading("Table 2 and Figure 2: ropes".into()),
         Block::Para(format!(
             "Ropes of {} nodes (node 0 pinned, unit masses and rest lengths), the load on the free end along the \
@@ -143,7 +202,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         )),
         table(
             &["nodes", "k", "msm k", "averaged k", "σ", "paper k_REG", "ours vs paper", "superposed k", "|sup/k − 1|"],
-            md_rows,
+            r.entries.iter().map(md_row).collect(),
         ),
         Block::Para(format!(
             "Mean averaged k/k per rope length: {}. The rope of 2 nodes is the single spring of Table 1 (the \
@@ -161,10 +220,5 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             stem: "figure2".into(),
             caption: "Figure 2: absolute error of the averaged learnt rope's k against the load, one curve per rope length, one panel per k. The learnt spring is linear, so the error does not depend on the load (flat lines); the paper's Figure 2 shows slopes, which a linear model cannot produce under an exact steady state (it likely reflects unsettled runs).".into(),
         },
-    ];
-    Ok(Section {
-        title: "Table 2 / Figure 2".into(),
-        blocks,
-        files: vec!["table2.csv".into(), "table2.json".into(), "figure2.png".into(), "figure2.svg".into()],
-    })
+    ]
 }

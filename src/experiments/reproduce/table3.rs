@@ -12,7 +12,10 @@
 
 use super::report::{num, opt, table, write_csv, write_json, Block};
 use super::table1::{line_fit, weighted_line_fit};
-use super::{measure, paper_value, scene_system, train, Ctx, Section, PAPER_K, PAPER_TABLE3_MSM, PAPER_TABLE3_REG};
+use super::{
+    measure, paper_value, scene_system, train, Ctx, ReproduceConfig, Section, PAPER_K, PAPER_TABLE3_MSM,
+    PAPER_TABLE3_REG,
+};
 use crate::error::Result;
 use crate::stepper::{Assembly, Integrator, SemiImplicitEuler, Stepper};
 use crate::system::System;
@@ -102,68 +105,156 @@ fn valence_grid(sys: &System) -> String {
     s
 }
 
-pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
+/// One stiffness of the cloth, measured under each stepper (mean stiffness, N/m).
+pub(crate) struct Entry {
+    /// Spring stiffness, N/m.
+    pub k: f64,
+    /// The reference cloth.
+    pub msm: f64,
+    /// The averaged learnt cloth.
+    pub averaged: f64,
+    /// The superposed learnt cloth.
+    pub superposed: f64,
+    /// The reference under valence-scaled loads ([`ValenceLoad`]).
+    pub valence_load: f64,
+    /// The paper's k_MSM.
+    pub paper_msm: Option<f64>,
+    /// The paper's k_REG.
+    pub paper_reg: Option<f64>,
+}
+
+/// A calibration check: the cloth trained at the calibrated stiffness for one wanted stiffness.
+pub(crate) struct Check {
+    /// Spring stiffness of the table row, N/m.
+    pub k: f64,
+    /// The wanted cloth stiffness (the reference cloth's), N/m.
+    pub target: f64,
+    /// The calibrated training stiffness, N/m.
+    pub k_train: f64,
+    /// The averaged cloth's measured stiffness, N/m.
+    pub averaged: f64,
+}
+
+/// The calibration of Section 5.
+pub(crate) struct Calibration {
+    /// The rows of `calibration.csv`: the calibration points, then the checks.
+    pub rows: Vec<CalibrationRow>,
+    /// The map `k_train = b0 + b1 K_wanted`: `(b0, b1, r²)`.
+    pub line: (f64, f64, f64),
+    /// One check per stiffness of the table.
+    pub checks: Vec<Check>,
+}
+
+/// Everything Table 3 and the calibration compute.
+pub(crate) struct Results {
+    /// One entry per configured stiffness.
+    pub entries: Vec<Entry>,
+    /// The rows of `table3.csv`.
+    pub rows: Vec<Row>,
+    /// The calibration.
+    pub calibration: Calibration,
+    /// Lines through the paper's Table 3, `(a, b, r²)`: k_MSM on k_REG, k_REG on k_MSM, k_REG on k.
+    pub paper_lines: [(f64, f64, f64); 3],
+    /// The cloth at the first stiffness, for its valences.
+    pub probe: System,
+}
+
+/// Measures the cloths and calibrates the averaged assembly.
+pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
+    let cfg = ctx.cfg;
+    let total = (2 * cfg.stiffness.len() + cfg.cloth.calibration_stiffness.len()) as u64;
+    let mut done = 0;
+    let entries = measure_cloths(ctx, total, &mut done)?;
+    let mut rows = Vec::new();
+    for e in &entries {
+        for (method, s, p) in [("averaged", e.averaged, e.paper_reg), ("superposed", e.superposed, None)] {
+            rows.push(Row {
+                k: e.k,
+                k_msm: e.msm,
+                method: method.into(),
+                k_learnt: s,
+                ratio: s / e.msm,
+                paper_k_msm: e.paper_msm,
+                paper_k_learnt: p,
+            });
+        }
+    }
+    let k_msm: Vec<f64> = entries.iter().map(|e| e.msm).collect();
+    let calibration = calibrate(ctx, &k_msm, total, &mut done)?;
+    let paper_lines = [
+        line_fit(&PAPER_TABLE3_REG, &PAPER_TABLE3_MSM), // k_MSM = a + b k_REG
+        line_fit(&PAPER_TABLE3_MSM, &PAPER_TABLE3_REG), // k_REG = a + b k_MSM
+        line_fit(&PAPER_K, &PAPER_TABLE3_REG),          // k_REG = a + b k
+    ];
+    let probe = scene_system(&cfg.cloth.scene, cfg.stiffness[0], cfg.damping)?;
+    Ok(Results { entries, rows, calibration, paper_lines, probe })
+}
+
+/// The cloth at every stiffness under the reference, both assemblies and the valence loads.
+fn measure_cloths(ctx: &mut Ctx<'_, '_>, total: u64, done: &mut u64) -> Result<Vec<Entry>> {
     let cfg = ctx.cfg;
     let (dt, c) = (cfg.dt, cfg.damping);
-    let scene = cfg.cloth.scene.as_str();
     let fits = train(cfg, &cfg.stiffness, dt, c)?;
-    let cal_ks = &cfg.cloth.calibration_stiffness;
-    let total = (2 * cfg.stiffness.len() + cal_ks.len()) as u64;
-    let mut done = 0;
-    let mut rows = Vec::new();
-    let mut md_rows = Vec::new();
-    let mut valence_rows = Vec::new();
-    let mut k_msm_of = Vec::new();
-    let mut avg_ratio = Vec::new();
-    let mut sup_worst = 0.0_f64;
-    let mut worst_valence = 0.0_f64;
+    let mut entries = Vec::new();
     for (&k, fit) in cfg.stiffness.iter().zip(&fits) {
-        let sys = scene_system(scene, k, c)?;
+        let sys = scene_system(&cfg.cloth.scene, k, c)?;
         let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
         let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
         let sup = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
         let val = measure(&sys, &mut ValenceLoad::default(), dt, &cfg.forces)?;
-        let (pm, pr) = (paper_value(&PAPER_TABLE3_MSM, k), paper_value(&PAPER_TABLE3_REG, k));
-        for (method, s, p) in [("averaged", &avg, pr), ("superposed", &sup, None)] {
-            rows.push(Row {
-                k,
-                k_msm: msm.mean,
-                method: method.into(),
-                k_learnt: s.mean,
-                ratio: s.mean / msm.mean,
-                paper_k_msm: pm,
-                paper_k_learnt: p,
-            });
-        }
-        sup_worst = sup_worst.max((sup.mean / msm.mean - 1.0).abs());
-        k_msm_of.push(msm.mean);
-        avg_ratio.push(avg.mean / msm.mean);
-        md_rows.push(vec![
-            num(k, 4),
-            num(msm.mean, 7),
-            opt(pm, 6),
-            num(avg.mean, 6),
-            format!("{:.4}", avg.mean / msm.mean),
-            opt(pr, 6),
-            match (pm, pr) {
-                (Some(a), Some(b)) => format!("{:.4}", b / a),
-                _ => "–".into(),
-            },
-            num(sup.mean, 8),
-            format!("{:.1e}", (sup.mean / msm.mean - 1.0).abs()),
-        ]);
-        worst_valence = worst_valence.max((avg.mean / val.mean - 1.0).abs());
-        valence_rows.push(vec![
-            num(k, 4),
-            format!("{:.4}", avg.mean / msm.mean),
-            format!("{:.4}", val.mean / msm.mean),
-            format!("{:+.2} %", 100.0 * (avg.mean / val.mean - 1.0)),
-            format!("{:.3}", msm.mean / avg.mean),
-        ]);
-        done += 2;
-        ctx.tick("table3", done, total);
+        entries.push(Entry {
+            k,
+            msm: msm.mean,
+            averaged: avg.mean,
+            superposed: sup.mean,
+            valence_load: val.mean,
+            paper_msm: paper_value(&PAPER_TABLE3_MSM, k),
+            paper_reg: paper_value(&PAPER_TABLE3_REG, k),
+        });
+        *done += 2;
+        ctx.tick("table3", *done, total);
     }
-    let csv_rows: Vec<Vec<String>> = rows
+    Ok(entries)
+}
+
+/// Cloth stiffness of the averaged assembly against training k, the fitted map, and the
+/// cloths trained at the calibrated k for the wanted stiffnesses `k_msm`.
+fn calibrate(ctx: &mut Ctx<'_, '_>, k_msm: &[f64], total: u64, done: &mut u64) -> Result<Calibration> {
+    let cfg = ctx.cfg;
+    let (dt, c) = (cfg.dt, cfg.damping);
+    let (scene, cal_ks) = (cfg.cloth.scene.as_str(), &cfg.cloth.calibration_stiffness);
+    let cal_fits = train(cfg, cal_ks, dt, c)?;
+    let mut rows = Vec::new();
+    for (&kt, fit) in cal_ks.iter().zip(cal_fits) {
+        let sys = scene_system(scene, kt, c)?;
+        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: None });
+        *done += 1;
+        ctx.tick("table3", *done, total);
+    }
+    let xs: Vec<f64> = rows.iter().map(|r| r.k_cloth_averaged).collect();
+    let ys: Vec<f64> = rows.iter().map(|r| r.k_train).collect();
+    let weights: Vec<f64> = ys.iter().map(|y| 1.0 / (y * y)).collect();
+    let (b0, b1, r2) = weighted_line_fit(&xs, &ys, &weights);
+    // Checks: train at the calibrated k for each wanted stiffness k_msm(k).
+    let wanted_train: Vec<f64> = k_msm.iter().map(|&t| b0 + b1 * t).collect();
+    let check_fits = train(cfg, &wanted_train, dt, c)?;
+    let mut checks = Vec::new();
+    for ((&k, &target), (&kt, fit)) in cfg.stiffness.iter().zip(k_msm).zip(wanted_train.iter().zip(check_fits)) {
+        let sys = scene_system(scene, kt, c)?;
+        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: Some(target) });
+        checks.push(Check { k, target, k_train: kt, averaged: avg.mean });
+        *done += 1;
+        ctx.tick("table3", (*done).min(total), total);
+    }
+    Ok(Calibration { rows, line: (b0, b1, r2), checks })
+}
+
+/// Writes Table 3's and the calibration's files and returns their section of the report.
+pub(crate) fn write(ctx: &Ctx<'_, '_>, r: &Results) -> Result<Section> {
+    let csv_rows: Vec<Vec<String>> = r
+        .rows
         .iter()
         .map(|r| {
             vec![
@@ -182,37 +273,8 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         &["k", "k_msm", "method", "k_learnt", "ratio", "paper_k_msm", "paper_k_learnt"],
         &csv_rows,
     )?;
-    write_json(&ctx.out.join("table3.json"), &rows)?;
-
-    // Calibration: cloth stiffness of the averaged assembly against training k.
-    let cal_fits = train(cfg, cal_ks, dt, c)?;
-    let mut cal_rows = Vec::new();
-    for (&kt, fit) in cal_ks.iter().zip(cal_fits) {
-        let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
-        cal_rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: None });
-        done += 1;
-        ctx.tick("table3", done, total);
-    }
-    let xs: Vec<f64> = cal_rows.iter().map(|r| r.k_cloth_averaged).collect();
-    let ys: Vec<f64> = cal_rows.iter().map(|r| r.k_train).collect();
-    let weights: Vec<f64> = ys.iter().map(|y| 1.0 / (y * y)).collect();
-    let (b0, b1, r2) = weighted_line_fit(&xs, &ys, &weights);
-    // Checks: train at the calibrated k for each wanted stiffness k_msm(k).
-    let wanted_train: Vec<f64> = k_msm_of.iter().map(|&t| b0 + b1 * t).collect();
-    let check_fits = train(cfg, &wanted_train, dt, c)?;
-    let mut check_md = Vec::new();
-    let mut worst_cal = 0.0_f64;
-    for ((&k, &target), (&kt, fit)) in cfg.stiffness.iter().zip(&k_msm_of).zip(wanted_train.iter().zip(check_fits)) {
-        let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
-        let err = avg.mean / target - 1.0;
-        worst_cal = worst_cal.max(err.abs());
-        cal_rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: Some(target) });
-        check_md.push(vec![num(k, 4), num(target, 7), num(kt, 7), num(avg.mean, 7), format!("{:+.3} %", 100.0 * err)]);
-        done += 1;
-        ctx.tick("table3", done.min(total), total);
-    }
+    write_json(&ctx.out.join("table3.json"), &r.rows)?;
+    let cal_rows = &r.calibration.rows;
     write_csv(
         &ctx.out.join("calibration.csv"),
         &["k_train", "k_cloth_averaged", "target"],
@@ -227,21 +289,54 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             })
             .collect::<Vec<_>>(),
     )?;
-    write_json(&ctx.out.join("calibration.json"), &cal_rows)?;
+    write_json(&ctx.out.join("calibration.json"), cal_rows)?;
+    let mut blocks = table_blocks(ctx.cfg, r);
+    blocks.extend(calibration_blocks(ctx.cfg, r));
+    Ok(Section {
+        title: "Table 3 / calibration".into(),
+        blocks,
+        files: vec!["table3.csv".into(), "table3.json".into(), "calibration.csv".into(), "calibration.json".into()],
+    })
+}
 
-    // The paper's own calibration equation against its own table.
-    let (a_rm, b_rm, r2_rm) = line_fit(&PAPER_TABLE3_REG, &PAPER_TABLE3_MSM); // k_MSM = a + b k_REG
-    let (a_mr, b_mr, r2_mr) = line_fit(&PAPER_TABLE3_MSM, &PAPER_TABLE3_REG); // k_REG = a + b k_MSM
-    let (a_kr, b_kr, r2_kr) = line_fit(&PAPER_K, &PAPER_TABLE3_REG); // k_REG = a + b k
-    let paper_eq: Vec<Vec<String>> = PAPER_K
-        .iter()
-        .zip(PAPER_TABLE3_MSM.iter().zip(&PAPER_TABLE3_REG))
-        .map(|(&k, (&m, &r))| vec![num(k, 4), num(m, 6), num(r, 6), num(0.273 * r + 4.75, 5), num(0.273 * m + 4.75, 5)])
-        .collect();
+/// One line of the report's table.
+fn md_row(e: &Entry) -> Vec<String> {
+    let (pm, pr) = (e.paper_msm, e.paper_reg);
+    vec![
+        num(e.k, 4),
+        num(e.msm, 7),
+        opt(pm, 6),
+        num(e.averaged, 6),
+        format!("{:.4}", e.averaged / e.msm),
+        opt(pr, 6),
+        match (pm, pr) {
+            (Some(a), Some(b)) => format!("{:.4}", b / a),
+            _ => "–".into(),
+        },
+        num(e.superposed, 8),
+        format!("{:.1e}", (e.superposed / e.msm - 1.0).abs()),
+    ]
+}
 
-    let probe_sys = scene_system(scene, cfg.stiffness[0], c)?;
-    let mean_ratio = avg_ratio.iter().sum::<f64>() / avg_ratio.len() as f64;
-    let blocks = vec![
+/// One line of the valence check's table.
+fn valence_row(e: &Entry) -> Vec<String> {
+    vec![
+        num(e.k, 4),
+        format!("{:.4}", e.averaged / e.msm),
+        format!("{:.4}", e.valence_load / e.msm),
+        format!("{:+.2} %", 100.0 * (e.averaged / e.valence_load - 1.0)),
+        format!("{:.3}", e.msm / e.averaged),
+    ]
+}
+
+/// The table, why our reference is stiffer than the paper's, and where the softening comes from.
+fn table_blocks(cfg: &ReproduceConfig, r: &Results) -> Vec<Block> {
+    let (dt, c) = (cfg.dt, cfg.damping);
+    let scene = cfg.cloth.scene.as_str();
+    let sup_worst = r.entries.iter().map(|e| (e.superposed / e.msm - 1.0).abs()).fold(0.0_f64, f64::max);
+    let worst_valence = r.entries.iter().map(|e| (e.averaged / e.valence_load - 1.0).abs()).fold(0.0_f64, f64::max);
+    let mean_ratio = r.entries.iter().map(|e| e.averaged / e.msm).sum::<f64>() / r.entries.len() as f64;
+    vec![
         Block::Heading("Table 3: the 5×5 cloth".into()),
         Block::Para(format!(
             "Scene `{scene}`: 5×5 unit masses, structural + shear springs (8 neighbours), top row pinned, no gravity; \
@@ -251,7 +346,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
         )),
         table(
             &["k", "k_MSM (ours)", "k_MSM (paper)", "averaged k_REG", "ratio", "paper k_REG", "paper ratio", "superposed k", "|sup/k_MSM − 1|"],
-            md_rows,
+            r.entries.iter().map(md_row).collect(),
         ),
         Block::Para(format!(
             "The averaged cloth is {:.2} times softer than the reference on average (paper: about 4, its ratios are \
@@ -282,7 +377,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              (* = pinned):"
                 .into(),
         ),
-        Block::Code(valence_grid(&probe_sys)),
+        Block::Code(valence_grid(&r.probe)),
         Block::Para(
             "The lowest row has valence 3 at the corners and 5 elsewhere: the loads the averaged cloth effectively \
              carries are 3–5 times larger, hence the factor of about 4. To check this, we run the reference \
@@ -290,7 +385,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              its stiffness with the averaged cloth's:"
                 .into(),
         ),
-        table(&["k", "averaged / msm", "msm with valence-scaled loads / msm", "averaged vs valence prediction", "softening factor msm/averaged"], valence_rows),
+        table(&["k", "averaged / msm", "msm with valence-scaled loads / msm", "averaged vs valence prediction", "softening factor msm/averaged"], r.entries.iter().map(valence_row).collect()),
         Block::Para(format!(
             "The valence prediction explains the softening to within {:.2} %; the rest is the Δt-dependent \
              double-drift excess of Table 1, which makes the learnt spring itself slightly stiffer. The paper's \
@@ -298,6 +393,37 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              particles that carry the load (the bottom row), not by the interior particles with 8 springs.",
             100.0 * worst_valence
         )),
+    ]
+}
+
+/// The calibration and the paper's calibration equation.
+fn calibration_blocks(cfg: &ReproduceConfig, r: &Results) -> Vec<Block> {
+    let cal_ks = &cfg.cloth.calibration_stiffness;
+    let (b0, b1, r2) = r.calibration.line;
+    let [(a_rm, b_rm, r2_rm), (a_mr, b_mr, r2_mr), (a_kr, b_kr, r2_kr)] = r.paper_lines;
+    let errors: Vec<f64> = r.calibration.checks.iter().map(|ch| ch.averaged / ch.target - 1.0).collect();
+    let worst_cal = errors.iter().fold(0.0_f64, |w, e| w.max(e.abs()));
+    let check_md: Vec<Vec<String>> = r
+        .calibration
+        .checks
+        .iter()
+        .zip(&errors)
+        .map(|(ch, err)| {
+            vec![
+                num(ch.k, 4),
+                num(ch.target, 7),
+                num(ch.k_train, 7),
+                num(ch.averaged, 7),
+                format!("{:+.3} %", 100.0 * err),
+            ]
+        })
+        .collect();
+    let paper_eq: Vec<Vec<String>> = PAPER_K
+        .iter()
+        .zip(PAPER_TABLE3_MSM.iter().zip(&PAPER_TABLE3_REG))
+        .map(|(&k, (&m, &r))| vec![num(k, 4), num(m, 6), num(r, 6), num(0.273 * r + 4.75, 5), num(0.273 * m + 4.75, 5)])
+        .collect();
+    vec![
         Block::Sub("Calibration (Section 5)".into()),
         Block::Para(format!(
             "We train springs at k_train ∈ {{{}}}, measure the averaged cloth's stiffness K, and fit the linear map \
@@ -335,10 +461,5 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
              softer, not stiffer."
                 .into(),
         ),
-    ];
-    Ok(Section {
-        title: "Table 3 / calibration".into(),
-        blocks,
-        files: vec!["table3.csv".into(), "table3.json".into(), "calibration.csv".into(), "calibration.json".into()],
-    })
+    ]
 }
