@@ -2,8 +2,8 @@
 
 use crate::cli::progress::Progress;
 use anyhow::Context;
-use regcloth::experiments::reproduce::{self, Part, ReproduceConfig};
-use std::path::PathBuf;
+use regcloth::experiments::reproduce::{self, Part, ReproduceConfig, Summary};
+use std::path::{Path, PathBuf};
 
 /// Arguments of `regcloth reproduce`.
 #[derive(Debug, clap::Args)]
@@ -38,6 +38,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(list) => Part::parse_list(list)?,
         None => Part::ALL.to_vec(),
     };
+    let summary = run_with_progress(&cfg, &parts, &args.out)?;
+    print_summary(&args.out, &summary)
+}
+
+/// Runs the report with one progress bar per label of the library's progress callback.
+fn run_with_progress(cfg: &ReproduceConfig, parts: &[Part], out: &Path) -> anyhow::Result<Summary> {
     let mut bar: Option<(String, Progress)> = None;
     let mut on_progress = |label: &str, done: u64, total: u64| {
         if bar.as_ref().is_none_or(|(l, _)| l != label) {
@@ -50,16 +56,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             b.set(done);
         }
     };
-    let summary = reproduce::run(&cfg, &parts, &args.out, &mut on_progress)
-        .with_context(|| format!("reproduce into {}", args.out.display()))?;
+    let summary = reproduce::run(cfg, parts, out, &mut on_progress)
+        .with_context(|| format!("reproduce into {}", out.display()))?;
     if let Some((_, b)) = bar.take() {
         b.finish();
     }
+    Ok(summary)
+}
+
+/// The section times on standard error, the report's two files on standard output.
+fn print_summary(out: &Path, summary: &Summary) -> anyhow::Result<()> {
     for (name, secs) in &summary.sections {
         eprintln!("{name:>22}: {secs:6.2} s");
     }
     eprintln!("{:>22}: {:6.2} s", "total", summary.seconds);
-    out!("{}", args.out.join("report.md").display());
-    out!("{}", args.out.join("report.html").display());
+    out!("{}", out.join("report.md").display());
+    out!("{}", out.join("report.html").display());
     Ok(())
 }

@@ -237,6 +237,14 @@ impl ReproduceConfig {
         positive_list("forces", &self.forces)?;
         check_positive("dt", self.dt)?;
         check_non_negative("damping", self.damping)?;
+        self.check_training()?;
+        self.check_search()?;
+        self.check_parts()?;
+        self.check_scenes()
+    }
+
+    /// The training data: stretches and steps.
+    fn check_training(&self) -> Result<()> {
         if self.train_stretches.is_empty() {
             return Err(Error::invalid("train_stretches", "[]", "list at least one initial stretch"));
         }
@@ -256,6 +264,11 @@ impl ReproduceConfig {
         if self.train_steps < 2 {
             return Err(Error::invalid("train_steps", self.train_steps, "must be at least 2"));
         }
+        Ok(())
+    }
+
+    /// The (Δt, c) search of Table 1.
+    fn check_search(&self) -> Result<()> {
         let s = &self.search;
         check_positive("search.dt_min", s.dt_min)?;
         check_positive("search.dt_max", s.dt_max)?;
@@ -271,6 +284,11 @@ impl ReproduceConfig {
             return Err(Error::invalid("search.grid", s.grid, "must be at least 2"));
         }
         positive_list("search.forces", &s.forces)?;
+        Ok(())
+    }
+
+    /// The ropes, the calibration, Figure 3 and the stability sweep.
+    fn check_parts(&self) -> Result<()> {
         if let Some((i, &n)) = self.rope_nodes.iter().enumerate().find(|(_, &n)| n > crate::scene::MAX_PARTICLES) {
             return Err(Error::invalid(
                 format!("rope_nodes[{i}]"),
@@ -319,10 +337,15 @@ impl ReproduceConfig {
             return Err(Error::invalid("stability.steps", 0, "must be at least 1"));
         }
         check_non_negative("stability.damping", st.damping)?;
+        Ok(())
+    }
+
+    /// The scenes: cloth scenes that fit in memory, checked before any part writes its files.
+    fn check_scenes(&self) -> Result<()> {
         for (field, name) in [
             ("cloth.scene", &self.cloth.scene),
-            ("figure3.large_scene", &f.large_scene),
-            ("stability.scene", &st.scene),
+            ("figure3.large_scene", &self.figure3.large_scene),
+            ("stability.scene", &self.stability.scene),
         ] {
             let spec = crate::scene::load(name)
                 .map_err(|e| Error::invalid(field, name, format!("not a usable scene: {e}")))?;

@@ -18,6 +18,10 @@
 //! (`spring1d`, semi-implicit Euler), an OLS fit ([`train_linear`]), and the stiffness
 //! measurement of [`stiffness`] on the learnt steppers. The library reports progress through a
 //! callback `(label, done, total)`; the CLI draws it.
+//!
+//! Each part is two steps: `compute` runs its experiments and returns a plain struct of
+//! results, and `write` turns those into its CSV/JSON tables, its pictures and its section of
+//! the report; the report itself is written last from the finished sections.
 
 pub mod config;
 mod figure3;
