@@ -269,7 +269,7 @@ fn run_cell(
             Err(Error::Diverged(d)) => (false, d.step),
             Err(e) => return Err(e),
         };
-        let rho = linear_spectral_radius(&sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
+        let rho = linear_spectral_radius(sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
         rows.push(Row { method: method.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
     }
     Ok(())
