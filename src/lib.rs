@@ -17,7 +17,7 @@
 //! ```
 //! use regcloth::{scene, stepper::Integrator, Simulation};
 //! let spec = scene::load("paper-cloth-5").unwrap();
-//! let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+//! let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
 //! sim.run(100).unwrap();
 //! assert!(sim.system.energy().kinetic.is_finite());
 //! ```

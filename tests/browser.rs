@@ -87,8 +87,8 @@ fn viewer_renders_in_headless_chromium() {
         println!("SKIPPED: chromium not installed (run .ci/browser.sh to install Debian's chromium)");
         return;
     };
-    let a = run(Integrator::SemiImplicitEuler, 30);
-    let b = run(Integrator::ExplicitEuler, 30);
+    let a = run(Integrator::SEMI_IMPLICIT_EULER, 30);
+    let b = run(Integrator::EXPLICIT_EULER, 30);
     let dir = tempfile::tempdir().unwrap();
     let page = dir.path().join("viewer.html");
     write_html(&page, &ViewerSettings::default(), &[("semi-implicit", &a), ("explicit", &b)]).unwrap();

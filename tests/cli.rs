@@ -132,7 +132,7 @@ fn simulate_out_writes_the_trajectory_csv() {
     let spec = scene::load("paper-cloth-5").unwrap();
     let mut sim = regcloth::Simulation::new(
         spec.build().unwrap(),
-        regcloth::stepper::Integrator::SemiImplicitEuler.stepper(),
+        regcloth::stepper::Integrator::SEMI_IMPLICIT_EULER.stepper(),
         spec.dt,
     )
     .unwrap();

@@ -20,7 +20,7 @@ fn cloth_run(integrator: Integrator, frames: usize) -> Trajectory {
 
 fn rope_run(frames: usize) -> Trajectory {
     let spec = scene::load("rope-5").unwrap();
-    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     // Start the rope sideways so that it swings.
     for (i, p) in sim.system.particles.position.iter_mut().enumerate() {
         *p = DVec3::new(1.5 * i as f64, 0.0, 0.0);
@@ -38,7 +38,7 @@ fn distinct_colors(img: &image::RgbImage) -> usize {
 
 #[test]
 fn png_decodes_and_is_deterministic() {
-    let run = cloth_run(Integrator::SemiImplicitEuler, 10);
+    let run = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 10);
     let s = RenderSettings { title: Some("cloth".into()), ..small() };
     let a = render_png(&s, run.last(), &run.topology, None).unwrap();
     let b = render_png(&s, run.last(), &run.topology, None).unwrap();
@@ -56,8 +56,8 @@ fn png_decodes_and_is_deterministic() {
 
 #[test]
 fn side_by_side_with_colour_bar() {
-    let a = cloth_run(Integrator::SemiImplicitEuler, 10);
-    let b = cloth_run(Integrator::ExplicitEuler, 10);
+    let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 10);
+    let b = cloth_run(Integrator::EXPLICIT_EULER, 10);
     let d = distance(a.last(), b.last());
     assert!(d.iter().any(|x| *x > 0.0));
     let s = RenderSettings { color_label: "distance (m)".into(), width: 400, height: 200, ..Default::default() };
@@ -92,8 +92,8 @@ fn rope_and_points_render() {
 
 #[test]
 fn gif_decodes_with_every_sampled_frame() {
-    let a = cloth_run(Integrator::SemiImplicitEuler, 12);
-    let b = cloth_run(Integrator::ExplicitEuler, 12);
+    let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 12);
+    let b = cloth_run(Integrator::EXPLICIT_EULER, 12);
     let anim = AnimationSettings { fps: 10.0, max_frames: 300 };
     let mut calls = Vec::new();
     let bytes = render_gif(&small(), &anim, &[("a", &a), ("b", &b)], ColorBy::Distance, &mut |d, t| calls.push((d, t)))
@@ -125,7 +125,7 @@ fn gif_decodes_with_every_sampled_frame() {
 
 #[test]
 fn obj_sequence_counts() {
-    let run = cloth_run(Integrator::SemiImplicitEuler, 6);
+    let run = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 6);
     let dir = tempfile::tempdir().unwrap();
     let frames: Vec<usize> = (0..run.frames()).collect();
     let paths = write_obj_sequence(dir.path(), &run, "cloth", &frames).unwrap();
@@ -157,7 +157,7 @@ fn obj_sequence_counts() {
 
 #[test]
 fn obj_sequences_replace_older_ones_and_fail_before_writing() {
-    let run = cloth_run(Integrator::SemiImplicitEuler, 6);
+    let run = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 6);
     let dir = tempfile::tempdir().unwrap();
     let names = || {
         let mut v: Vec<String> = std::fs::read_dir(dir.path())
@@ -207,7 +207,7 @@ fn parse_glb(g: &[u8]) -> (serde_json::Value, Vec<u8>) {
 
 #[test]
 fn glb_is_consistent() {
-    let run = cloth_run(Integrator::SemiImplicitEuler, 8);
+    let run = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 8);
     let frames: Vec<usize> = (0..run.frames()).collect();
     let g = glb_bytes(&[("cloth", &run)], &frames, 30.0).unwrap();
     let (doc, bin) = parse_glb(&g);
@@ -268,8 +268,8 @@ fn glb_is_consistent() {
 
 #[test]
 fn glb_of_two_runs_and_a_rope() {
-    let a = cloth_run(Integrator::SemiImplicitEuler, 4);
-    let b = cloth_run(Integrator::ExplicitEuler, 2);
+    let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 4);
+    let b = cloth_run(Integrator::EXPLICIT_EULER, 2);
     let g = glb_bytes(&[("ref", &a), ("learnt", &b)], &[0, 2, 4], 30.0).unwrap();
     let (doc, _) = parse_glb(&g);
     assert_eq!(doc["nodes"].as_array().unwrap().len(), 2);
@@ -283,7 +283,7 @@ fn glb_of_two_runs_and_a_rope() {
 
 #[test]
 fn viewer_embeds_every_frame() {
-    let a = cloth_run(Integrator::SemiImplicitEuler, 5);
+    let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 5);
     let page = html(&ViewerSettings::default(), &[("a", &a), ("b", &a)]).unwrap();
     let start = page.find("<script id=\"regcloth-data\" type=\"application/json\">").unwrap();
     let rest = &page[start..];
@@ -300,7 +300,7 @@ fn viewer_embeds_every_frame() {
 
 #[test]
 fn cli_render_writes_every_output() {
-    let run = cloth_run(Integrator::SemiImplicitEuler, 6);
+    let run = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 6);
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("run.csv");
     run.save_csv(&csv).unwrap();

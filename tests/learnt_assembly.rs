@@ -23,8 +23,8 @@ fn paper_system(name: &str, k: f64, c: f64) -> (System, f64) {
 fn superposed_exact_model_reproduces_reference_on_paper_cloth_25() {
     let (k, c) = (250.0, 1.0);
     let (sys, dt) = paper_system("paper-cloth-25", k, c);
-    let mut reference = Simulation::new(sys.clone(), Integrator::SemiImplicitEuler.stepper(), dt).unwrap();
-    let mut learnt = Simulation::new(sys, Assembly::Superposed.stepper(exact_model(k, c, dt)), dt).unwrap();
+    let mut reference = Simulation::new(sys.clone(), Integrator::SEMI_IMPLICIT_EULER.stepper(), dt).unwrap();
+    let mut learnt = Simulation::new(sys, Assembly::SUPERPOSED.stepper(exact_model(k, c, dt)), dt).unwrap();
     let mut worst = 0.0_f64;
     for _ in 0..1000 {
         reference.step().unwrap();
@@ -69,7 +69,7 @@ fn newton_and_running_settle_to_the_same_stiffness() {
     let (sys, _) = paper_system("rope-5", k, c);
     let newton = StiffnessSettings { forces: vec![20.0], ..Default::default() };
     let run = StiffnessSettings { settle: Settle::Run, ..newton.clone() };
-    for assembly in Assembly::ALL {
+    for assembly in Assembly::all() {
         let a = stiffness::measure(&sys, assembly.stepper(exact_model(k, c, dt)).as_mut(), dt, &newton).unwrap();
         let b = stiffness::measure(&sys, assembly.stepper(exact_model(k, c, dt)).as_mut(), dt, &run).unwrap();
         assert!((a.mean - b.mean).abs() < 1e-8 * a.mean, "{assembly:?}: newton {} vs run {}", a.mean, b.mean);
@@ -84,7 +84,7 @@ fn reference_and_superposed_ropes_measure_k() {
         for k in [100.0, 1000.0] {
             let (sys, _) = paper_system(rope, k, c);
             let msm =
-                stiffness::measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &settings).unwrap();
+                stiffness::measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &settings).unwrap();
             let sup =
                 stiffness::measure(&sys, &mut LearntSuperposed::new(exact_model(k, c, dt)), dt, &settings).unwrap();
             assert!((msm.mean - k).abs() < 1e-6 * k, "{rope} k={k}: msm {}", msm.mean);
@@ -98,7 +98,7 @@ fn averaged_cloth_is_several_times_softer_and_superposed_matches_reference() {
     let settings = StiffnessSettings::default();
     let (k, c, dt) = (250.0, 1.0, builtin::PAPER_DT);
     let (sys, _) = paper_system("paper-cloth-5", k, c);
-    let msm = stiffness::measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &settings).unwrap();
+    let msm = stiffness::measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &settings).unwrap();
     let avg = stiffness::measure(&sys, &mut LearntAveraged::new(exact_model(k, c, dt)), dt, &settings).unwrap();
     let sup = stiffness::measure(&sys, &mut LearntSuperposed::new(exact_model(k, c, dt)), dt, &settings).unwrap();
     assert!((sup.mean - msm.mean).abs() < 1e-3 * msm.mean, "superposed {} vs msm {}", sup.mean, msm.mean);
@@ -123,7 +123,7 @@ fn both_assemblies_are_invariant_under_rigid_motions() {
     let (sys, dt) = paper_system("paper-cloth-5", k, c);
     let rot = DMat3::from_axis_angle(DVec3::new(1.0, 2.0, -0.5).normalize(), 0.7);
     let shift = DVec3::new(3.0, -1.0, 12.0);
-    for assembly in Assembly::ALL {
+    for assembly in Assembly::all() {
         let mut a = Simulation::new(sys.clone(), assembly.stepper(exact_model(k, c, dt)), dt).unwrap();
         let mut b = Simulation::new(rigid(&sys, rot, shift), assembly.stepper(exact_model(k, c, dt)), dt).unwrap();
         a.run(300).unwrap();
@@ -150,7 +150,7 @@ fn superposed_conserves_momentum_without_pins_or_external_forces() {
         sys.particles.velocity[p] = DVec3::new(-x.y, x.x, 0.3);
     }
     let p0 = sys.momentum();
-    let mut sim = Simulation::new(sys, Assembly::Superposed.stepper(exact_model(k, c, dt)), dt).unwrap();
+    let mut sim = Simulation::new(sys, Assembly::SUPERPOSED.stepper(exact_model(k, c, dt)), dt).unwrap();
     sim.run(2000).unwrap();
     let drift = (sim.system.momentum() - p0).length();
     assert!(drift < 1e-10 * (1.0 + p0.length()), "momentum drift {drift:e}");
@@ -159,7 +159,7 @@ fn superposed_conserves_momentum_without_pins_or_external_forces() {
 #[test]
 fn model_with_another_dt_is_refused() {
     let (sys, dt) = paper_system("rope-5", 100.0, 1.0);
-    for assembly in Assembly::ALL {
+    for assembly in Assembly::all() {
         let err = Simulation::new(sys.clone(), assembly.stepper(exact_model(100.0, 1.0, 2.0 * dt)), dt).err().unwrap();
         match err {
             Error::Model(msg) => assert!(msg.contains("0.02") && msg.contains("0.01"), "{msg}"),
@@ -172,7 +172,7 @@ fn model_with_another_dt_is_refused() {
 fn unsettled_measurement_is_a_clear_result() {
     let (sys, dt) = paper_system("rope-5", 100.0, 0.0);
     let settings = StiffnessSettings { settle: Settle::Run, max_steps: 100, forces: vec![10.0], ..Default::default() };
-    let err = stiffness::measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &settings).unwrap_err();
+    let err = stiffness::measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &settings).unwrap_err();
     assert!(matches!(err, Error::NotSettled { steps: 100, .. }), "{err}");
     assert!(err.to_string().contains("did not settle"));
 }

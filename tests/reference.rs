@@ -81,10 +81,10 @@ fn spring1d_vs_closed_form(integrator: Integrator, k: f64, c: f64, d: f64, dt: f
     //                  4det − tr² = 4a − b².
     let (a, b) = (dt * dt * k / m, dt * c / m);
     let (tr, det, disc4, a00, a01, a10, a11) = match integrator {
-        Integrator::SemiImplicitEuler => {
+        Integrator::SEMI_IMPLICIT_EULER => {
             (2.0 - a - b, 1.0 - b, 4.0 * a - (a + b).powi(2), 1.0 - a, dt * (1.0 - b), -a / dt, 1.0 - b)
         }
-        Integrator::ExplicitEuler => (2.0 - b, 1.0 + a - b, 4.0 * a - b * b, 1.0, dt, -a / dt, 1.0 - b),
+        Integrator::EXPLICIT_EULER => (2.0 - b, 1.0 + a - b, 4.0 * a - b * b, 1.0, dt, -a / dt, 1.0 - b),
     };
     let (e0, v0) = (d, 0.0);
     let (e1, v1) = (a00 * e0 + a01 * v0, a10 * e0 + a11 * v0);
@@ -105,14 +105,14 @@ fn spring1d_vs_closed_form(integrator: Integrator, k: f64, c: f64, d: f64, dt: f
 #[test]
 fn spring1d_semi_implicit_matches_closed_form_undamped() {
     // The built-in scene: k = 100, m = 1, d = 0.5, dt = 0.01; 1000 steps ≈ 16 periods.
-    let (ee, ev) = spring1d_vs_closed_form(Integrator::SemiImplicitEuler, 100.0, 0.0, 0.5, 0.01, 1000);
+    let (ee, ev) = spring1d_vs_closed_form(Integrator::SEMI_IMPLICIT_EULER, 100.0, 0.0, 0.5, 0.01, 1000);
     assert!(ee < 1e-12 && ev < 1e-12, "errors e {ee:e}, v {ev:e}");
 }
 
 #[test]
 fn spring1d_semi_implicit_matches_closed_form_damped_and_compressed() {
     for (k, c, d, dt) in [(250.0, 0.5, -0.3, 0.01), (1000.0, 2.0, 0.2, 0.005), (750.0, 5.0, 0.7, 0.02)] {
-        let (ee, ev) = spring1d_vs_closed_form(Integrator::SemiImplicitEuler, k, c, d, dt, 1000);
+        let (ee, ev) = spring1d_vs_closed_form(Integrator::SEMI_IMPLICIT_EULER, k, c, d, dt, 1000);
         assert!(ee < 1e-12 && ev < 1e-12, "k {k} c {c} d {d} dt {dt}: errors e {ee:e}, v {ev:e}");
     }
 }
@@ -120,7 +120,7 @@ fn spring1d_semi_implicit_matches_closed_form_damped_and_compressed() {
 #[test]
 fn spring1d_semi_implicit_matches_closed_form_overdamped() {
     // (a + b)² > 4a: real eigenvalues.
-    let (ee, ev) = spring1d_vs_closed_form(Integrator::SemiImplicitEuler, 100.0, 30.0, 0.5, 0.01, 1000);
+    let (ee, ev) = spring1d_vs_closed_form(Integrator::SEMI_IMPLICIT_EULER, 100.0, 30.0, 0.5, 0.01, 1000);
     assert!(ee < 1e-12 && ev < 1e-12, "errors e {ee:e}, v {ev:e}");
 }
 
@@ -129,11 +129,11 @@ fn spring1d_explicit_euler_matches_its_closed_form_and_grows() {
     // Explicit Euler's amplitude grows as (1 + a)^{n/2}, 4.4x over 300 steps: start at d = 0.2
     // so that the particle never crosses the anchor (the map is linear only while x > 0), and
     // compare relative to the growth.
-    let (ee, ev) = spring1d_vs_closed_form(Integrator::ExplicitEuler, 100.0, 0.0, 0.2, 0.01, 300);
+    let (ee, ev) = spring1d_vs_closed_form(Integrator::EXPLICIT_EULER, 100.0, 0.0, 0.2, 0.01, 300);
     let growth = (1.0_f64 + 0.01).powf(150.0);
     assert!(ee < 1e-12 * growth && ev < 1e-11 * growth, "errors e {ee:e}, v {ev:e}");
     let spec = spring1d(100.0, 0.0, 0.2, 0.01);
-    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::ExplicitEuler.stepper(), 0.01).unwrap();
+    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::EXPLICIT_EULER.stepper(), 0.01).unwrap();
     let e0 = sim.system.energy().total();
     sim.run(300).unwrap();
     assert!(sim.system.energy().total() > 4.0 * e0, "explicit Euler gains energy on an undamped spring");
@@ -164,7 +164,7 @@ fn rope_pulled_at_free_end_settles_to_n_minus_1_f_over_k() {
         rope.damping = 10.0;
         spec.forces.push(scene::ForceSpec { particle: nodes - 1, force: [0.0, -f, 0.0] });
         let system = spec.build().unwrap();
-        let mut sim = Simulation::new(system, Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+        let mut sim = Simulation::new(system, Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
         let mut settled = false;
         for _ in 0..400 {
             sim.run(500).unwrap();
@@ -217,7 +217,7 @@ fn free_cloth_conserves_momentum_to_round_off() {
         let sys = free_cloth(damping, 7);
         let (p0, l0) = (sys.momentum(), angular_momentum(&sys));
         let scale: f64 = sys.particles.velocity.iter().map(|v| v.length()).sum();
-        let mut sim = Simulation::new(sys, Integrator::SemiImplicitEuler.stepper(), 0.01).unwrap();
+        let mut sim = Simulation::new(sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), 0.01).unwrap();
         let mut worst = (0.0_f64, 0.0_f64);
         for _ in 0..100 {
             sim.run(100).unwrap();
@@ -236,7 +236,7 @@ fn undamped_energy_stays_bounded_over_1e5_steps() {
     // The hanging paper cloth, undamped: pins and gravity, 1e5 steps of 0.01 s.
     let mut spec = scene::builtin::paper_cloth(5);
     spec.cloth.as_mut().unwrap().damping = 0.0;
-    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     let e0 = sim.system.energy().total();
     let (mut max_dev, mut max_kinetic) = (0.0_f64, 0.0_f64);
     let (mut first, mut last) = (0.0, 0.0);
@@ -306,7 +306,7 @@ fn translated_and_rotated_cloth_gives_transformed_trajectory() {
         ),
     ];
     // Explicit Euler amplifies round-off (it is at best marginally stable here): fewer steps.
-    for (integrator, frames) in [(Integrator::SemiImplicitEuler, 100), (Integrator::ExplicitEuler, 20)] {
+    for (integrator, frames) in [(Integrator::SEMI_IMPLICIT_EULER, 100), (Integrator::EXPLICIT_EULER, 20)] {
         for (rot, shift) in cases {
             let mut a = Simulation::new(base.clone(), integrator.stepper(), spec.dt).unwrap();
             let mut b = Simulation::new(transformed(&base, rot, shift), integrator.stepper(), spec.dt).unwrap();
@@ -358,7 +358,7 @@ fn pinned_particles_never_move() {
     let spec = scene::builtin::paper_cloth(5);
     let sys = spec.build().unwrap();
     let start = sys.particles.position.clone();
-    for integrator in Integrator::ALL {
+    for integrator in Integrator::all() {
         let mut sim = Simulation::new(sys.clone(), integrator.stepper(), spec.dt).unwrap();
         sim.run(200).unwrap();
         for (p, x0) in start.iter().enumerate().take(5) {
@@ -373,7 +373,7 @@ fn pinned_particles_never_move() {
 fn prepare_rejects_bad_dt() {
     let sys = scene::builtin::spring1d().build().unwrap();
     for dt in [0.0, -0.01, f64::NAN, f64::INFINITY] {
-        for integrator in Integrator::ALL {
+        for integrator in Integrator::all() {
             match Simulation::new(sys.clone(), integrator.stepper(), dt) {
                 Err(Error::InvalidParameter { field, value, .. }) => {
                     assert_eq!(field, "dt");
@@ -401,7 +401,7 @@ fn stiff_semi_implicit_cloth_diverges_with_step_and_particle() {
     let spec = scene::builtin::paper_cloth(5);
     let mut sys = spec.build().unwrap();
     sys.set_spring_parameters(Some(1e7), None).unwrap();
-    let mut sim = Simulation::new(sys, Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sim = Simulation::new(sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     let d = diverged(sim.run(10_000));
     assert_eq!(sim.steps(), d.step, "the diverged step is not counted");
     assert!(d.step < 100, "diverges fast, at {}", d.step);
@@ -470,10 +470,10 @@ fn guard_reports_each_reason() {
 fn energy_bound_stops_explicit_euler_but_not_semi_implicit() {
     let spec = scene::builtin::paper_cloth(5);
     let guard = DivergenceGuard { max_energy_gain: Some(50.0), ..DivergenceGuard::default() };
-    let mut sie = Simulation::new(spec.build().unwrap(), Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sie = Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     sie.guard = guard;
     sie.run(3000).unwrap();
-    let mut ee = Simulation::new(spec.build().unwrap(), Integrator::ExplicitEuler.stepper(), spec.dt).unwrap();
+    let mut ee = Simulation::new(spec.build().unwrap(), Integrator::EXPLICIT_EULER.stepper(), spec.dt).unwrap();
     ee.guard = guard;
     let d = diverged(ee.run(100_000));
     match d.reason {
@@ -494,7 +494,7 @@ fn particles_that_come_to_coincide_are_reported_not_silent() {
                 [[particles]]\nposition = [1.0, 0.0, 0.0]\nvelocity = [-1.0, 0.0, 0.0]\nmass = 1.0\n\
                 [[springs]]\ni = 0\nj = 1\nstiffness = 0.0\n";
     let spec = SceneSpec::from_toml(text, "c.toml".as_ref()).unwrap();
-    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sim = Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     let d = diverged(sim.run(10));
     assert_eq!(d.reason, DivergenceReason::NonFinite);
     assert_eq!(d.step, 2, "they meet after step 2; step 3 computes the NaN force");

@@ -72,19 +72,19 @@ fn check_golden(scene_name: &str, integrator: Integrator, frames: usize, steps_p
 #[test]
 fn golden_paper_cloth_5_semi_implicit_200_steps() {
     // Frames every 20 steps: frame 10 is the state after 200 steps.
-    check_golden("paper-cloth-5", Integrator::SemiImplicitEuler, 10, 20, "paper-cloth-5-semi-implicit-200.csv");
+    check_golden("paper-cloth-5", Integrator::SEMI_IMPLICIT_EULER, 10, 20, "paper-cloth-5-semi-implicit-200.csv");
 }
 
 #[test]
 fn golden_warp_style_cloth_16_semi_implicit_one_second() {
     // Warp's parameters on a 16x16 grid with bend springs: 60 frames of 16 substeps, stored
     // every 10 frames.
-    check_golden("cloth-16x16", Integrator::SemiImplicitEuler, 6, 160, "cloth-16x16-semi-implicit-960.csv");
+    check_golden("cloth-16x16", Integrator::SEMI_IMPLICIT_EULER, 6, 160, "cloth-16x16-semi-implicit-960.csv");
 }
 
 #[test]
 fn golden_paper_cloth_5_explicit_100_steps() {
-    check_golden("paper-cloth-5", Integrator::ExplicitEuler, 5, 20, "paper-cloth-5-explicit-100.csv");
+    check_golden("paper-cloth-5", Integrator::EXPLICIT_EULER, 5, 20, "paper-cloth-5-explicit-100.csv");
 }
 
 #[test]

@@ -120,7 +120,7 @@ fn every_built_in_scene_runs_its_default_frames_within_the_guard() {
         let spec = scene::load(name).unwrap();
         let mut sim = regcloth::Simulation::new(
             spec.build().unwrap(),
-            regcloth::stepper::Integrator::SemiImplicitEuler.stepper(),
+            regcloth::stepper::Integrator::SEMI_IMPLICIT_EULER.stepper(),
             spec.dt,
         )
         .unwrap();
@@ -203,7 +203,7 @@ fn pin_prescribes_position_and_holds_it() {
     assert_eq!(sys.particles.position[0], DVec3::new(0.5, 0.0, 0.0));
     assert_eq!(sys.particles.position[2], DVec3::new(2.0, 0.0, 0.0), "no position: stays where generated");
     assert_eq!(sys.particles.mass[0], 1.0, "a pinned particle keeps its mass");
-    let mut sim = Simulation::new(sys, Integrator::SemiImplicitEuler.stepper(), spec.dt).unwrap();
+    let mut sim = Simulation::new(sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt).unwrap();
     sim.run(500).unwrap();
     let x = &sim.system.particles.position;
     assert_eq!(x[0], DVec3::new(0.5, 0.0, 0.0));

@@ -15,10 +15,10 @@ pub struct Args {
     #[arg(long, value_name = "MODEL.json|exact")]
     model: String,
     /// How the learnt spring is assembled.
-    #[arg(long, default_value = "superposed")]
+    #[arg(long, default_value = "superposed", value_parser = crate::cli::stepper_args::assemblies())]
     assembly: Assembly,
     /// The reference integrator.
-    #[arg(long, default_value = "semi-implicit-euler")]
+    #[arg(long, default_value = "semi-implicit-euler", value_parser = crate::cli::stepper_args::integrators())]
     reference: Integrator,
     /// Frames to run (default: enough for 1000 steps, at least the scene's frames).
     #[arg(long)]

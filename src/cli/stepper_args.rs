@@ -1,6 +1,7 @@
 //! The flags that choose a stepper: `--integrator`, or `--model` with `--assembly`.
 
 use anyhow::Context;
+use clap::builder::TypedValueParser;
 use regcloth::learning::{LinearFit, LinearSpring, TrainingFrame};
 use regcloth::stepper::{Assembly, Integrator, Stepper};
 use regcloth::System;
@@ -10,15 +11,34 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, clap::Args)]
 pub struct StepperArgs {
     /// Physics integrator (ignored when --model is given).
-    #[arg(long, default_value = "semi-implicit-euler")]
+    #[arg(long, default_value = "semi-implicit-euler", value_parser = integrators())]
     pub integrator: Integrator,
     /// A learnt spring: a model file from `regcloth fit`, or `exact` for the exact
     /// semi-implicit Euler map of the scene's springs (what a fit of clean data recovers).
     #[arg(long, value_name = "MODEL.json|exact")]
     pub model: Option<String>,
     /// How the learnt spring is assembled into the structure.
-    #[arg(long, default_value = "superposed", requires = "model")]
+    #[arg(long, default_value = "superposed", requires = "model", value_parser = assemblies())]
     pub assembly: Assembly,
+}
+
+/// The accepted values of `--integrator` (and `compare --reference`), from the stepper
+/// registry, each with its description in `--help`.
+pub fn integrators() -> impl TypedValueParser<Value = Integrator> {
+    choices(Integrator::all().map(|i| (i.name(), i.info().description)))
+        .map(|name| name.parse::<Integrator>().expect("clap accepted one of the registry's names"))
+}
+
+/// The accepted values of `--assembly`, from the stepper registry.
+pub fn assemblies() -> impl TypedValueParser<Value = Assembly> {
+    choices(Assembly::all().map(|a| (a.name(), a.info().description)))
+        .map(|name| name.parse::<Assembly>().expect("clap accepted one of the registry's names"))
+}
+
+fn choices(names: impl Iterator<Item = (&'static str, &'static str)>) -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(
+        names.map(|(name, help)| clap::builder::PossibleValue::new(name).help(help)),
+    )
 }
 
 /// A learnt spring from `--model`: a file, or `exact` for `system`'s springs at step `dt`.

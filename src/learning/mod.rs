@@ -86,6 +86,18 @@ pub trait SpringModel: Send + Sync {
     }
 }
 
+impl<T: SpringModel + ?Sized> SpringModel for std::sync::Arc<T> {
+    fn predict(&self, e: f64, v: f64) -> [f64; 2] {
+        (**self).predict(e, v)
+    }
+    fn frame(&self) -> TrainingFrame {
+        (**self).frame()
+    }
+    fn as_linear(&self) -> Option<&LinearSpring> {
+        (**self).as_linear()
+    }
+}
+
 /// A regressor's settings (the unfitted estimator): fitting them to a data set gives a model.
 pub trait Fit {
     /// The fitted model.

@@ -25,6 +25,7 @@ pub mod learnt_kernels;
 mod learnt_superposed;
 #[cfg(target_arch = "x86_64")]
 mod load_avx512;
+pub mod registry;
 #[cfg(target_arch = "x86_64")]
 mod scaled_gather_avx512;
 mod semi_implicit_euler;
@@ -36,6 +37,7 @@ pub use explicit_euler::ExplicitEuler;
 pub use grid_stencil::StageTimes;
 pub use learnt_averaged::{averaged_increment, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed};
+pub use registry::{Assembly, Integrator, StepperInfo, STEPPERS};
 pub use semi_implicit_euler::{SemiImplicitEuler, SimpleSemiImplicitEuler, Strategy, AUTO_PER_SPRING_MAX_BYTES};
 pub use state_bounds::StateBounds;
 
@@ -119,98 +121,12 @@ pub fn steps_one_by_one<S: Stepper + ?Sized>(
     None
 }
 
-/// The physics-based integrators, as named on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Integrator {
-    /// Semi-implicit (symplectic) Euler.
-    SemiImplicitEuler,
-    /// Explicit (forward) Euler.
-    ExplicitEuler,
-}
-
-impl Integrator {
-    /// All integrators.
-    pub const ALL: [Integrator; 2] = [Integrator::SemiImplicitEuler, Integrator::ExplicitEuler];
-
-    /// The stepper for this integrator.
-    #[must_use]
-    pub fn stepper(self) -> Box<dyn Stepper> {
-        match self {
-            Integrator::SemiImplicitEuler => Box::new(SemiImplicitEuler::default()),
-            Integrator::ExplicitEuler => Box::new(ExplicitEuler::default()),
-        }
-    }
-
-    /// The name used on the command line and in tables.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Integrator::SemiImplicitEuler => "semi-implicit-euler",
-            Integrator::ExplicitEuler => "explicit-euler",
-        }
-    }
-}
-
-impl std::str::FromStr for Integrator {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Integrator::ALL
-            .into_iter()
-            .find(|i| i.name() == s)
-            .ok_or_else(|| Error::invalid("integrator", s, "expected semi-implicit-euler or explicit-euler"))
-    }
-}
-
 /// Checks a time step.
 pub fn check_dt(dt: f64) -> Result<()> {
     if dt.is_finite() && dt > 0.0 {
         Ok(())
     } else {
         Err(Error::invalid("dt", dt, "must be a positive finite number of seconds"))
-    }
-}
-
-/// How a learnt spring is assembled into a structure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Assembly {
-    /// The paper's: predictions with the particle's own velocity, averaged over its springs.
-    Averaged,
-    /// Ours: spring terms with relative velocities, summed like forces; drift applied once.
-    Superposed,
-}
-
-impl Assembly {
-    /// Both assemblies.
-    pub const ALL: [Assembly; 2] = [Assembly::Averaged, Assembly::Superposed];
-
-    /// The stepper of this assembly for `model`.
-    #[must_use]
-    pub fn stepper<M: crate::learning::SpringModel + 'static>(self, model: M) -> Box<dyn Stepper> {
-        match self {
-            Assembly::Averaged => Box::new(LearntAveraged::new(model)),
-            Assembly::Superposed => Box::new(LearntSuperposed::new(model)),
-        }
-    }
-
-    /// The name used on the command line.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Assembly::Averaged => "averaged",
-            Assembly::Superposed => "superposed",
-        }
-    }
-}
-
-impl std::str::FromStr for Assembly {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Assembly::ALL
-            .into_iter()
-            .find(|a| a.name() == s)
-            .ok_or_else(|| Error::invalid("assembly", s, "expected averaged or superposed"))
     }
 }
 

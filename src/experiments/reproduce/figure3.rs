@@ -118,9 +118,9 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let mut rows = Vec::new();
     for (i, (&k, fit)) in f3.stiffness.iter().zip(&fits).enumerate() {
         let sys = scene_system(scene, k, c)?;
-        let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
-        let averaged = final_state(&sys, Assembly::Averaged.stepper(fit.clone()), dt, f3.steps)?;
-        let superposed = final_state(&sys, Assembly::Superposed.stepper(fit.clone()), dt, f3.steps)?;
+        let reference = final_state(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), dt, f3.steps)?;
+        let averaged = final_state(&sys, Assembly::AVERAGED.stepper(fit.clone()), dt, f3.steps)?;
+        let superposed = final_state(&sys, Assembly::SUPERPOSED.stepper(fit.clone()), dt, f3.steps)?;
         let cell = |r: &std::result::Result<Vec<DVec3>, u64>| match r {
             Ok(x) => num(sag(&sys, x), 5),
             Err(s) => format!("diverged at step {}", s + 1),
@@ -191,10 +191,10 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let k = f3.large_stiffness;
     let big_fit = train(cfg, &[k], dt, c)?.remove(0);
     let sys = scene_system(&f3.large_scene, k, c)?;
-    let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, f3.steps)?;
-    let averaged = final_state(&sys, Assembly::Averaged.stepper(big_fit.clone()), dt, f3.steps)?;
+    let reference = final_state(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), dt, f3.steps)?;
+    let averaged = final_state(&sys, Assembly::AVERAGED.stepper(big_fit.clone()), dt, f3.steps)?;
     let big_fit_for_animation = big_fit.clone();
-    let superposed = final_state(&sys, Assembly::Superposed.stepper(big_fit), dt, f3.steps)?;
+    let superposed = final_state(&sys, Assembly::SUPERPOSED.stepper(big_fit), dt, f3.steps)?;
     ctx.tick("figure3", total, total);
     let mut big_text = String::new();
     let mut big_charts = Vec::new();
@@ -358,8 +358,8 @@ fn animation(
     let substeps = (f3.steps as usize / frames).max(1);
     let run = crate::experiments::compare::compare(
         sys,
-        Integrator::SemiImplicitEuler.stepper(),
-        Assembly::Averaged.stepper(model.clone()),
+        Integrator::SEMI_IMPLICIT_EULER.stepper(),
+        Assembly::AVERAGED.stepper(model.clone()),
         dt,
         frames,
         substeps,

@@ -209,10 +209,10 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
             for method in methods {
                 let mk = || -> Box<dyn Stepper> {
                     match method {
-                        "msm-semi-implicit" => Integrator::SemiImplicitEuler.stepper(),
-                        "msm-explicit" => Integrator::ExplicitEuler.stepper(),
-                        "learnt-averaged" => Assembly::Averaged.stepper(model),
-                        _ => Assembly::Superposed.stepper(model),
+                        "msm-semi-implicit" => Integrator::SEMI_IMPLICIT_EULER.stepper(),
+                        "msm-explicit" => Integrator::EXPLICIT_EULER.stepper(),
+                        "learnt-averaged" => Assembly::AVERAGED.stepper(model),
+                        _ => Assembly::SUPERPOSED.stepper(model),
                     }
                 };
                 let mut sim = Simulation::new(sys.clone(), mk(), dt)?;

@@ -37,7 +37,7 @@ fn residual(ctx: &Ctx<'_, '_>, dt: f64, c: f64) -> Result<f64> {
     let mut s = 0.0;
     for (fit, (&k, &paper)) in fits.into_iter().zip(PAPER_K.iter().zip(&PAPER_TABLE1)) {
         let sys = scene_system("spring1d", k, c)?;
-        let stats = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &ctx.cfg.search.forces)?;
+        let stats = measure(&sys, Assembly::AVERAGED.stepper(fit).as_mut(), dt, &ctx.cfg.search.forces)?;
         s += (stats.mean / paper - 1.0).powi(2);
     }
     Ok((s / PAPER_K.len() as f64).sqrt())
@@ -148,11 +148,11 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let total = cfg.stiffness.len() as u64;
     for (i, (fit, &k)) in fits.into_iter().zip(&cfg.stiffness).enumerate() {
         let sys = scene_system("spring1d", k, c)?;
-        let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
+        let msm = measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &cfg.forces)?;
         let dev = fit_deviation(&fit);
         let learnt_k = fit.spring.stiffness();
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-        let sup = measure(&sys, Assembly::Superposed.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let sup = measure(&sys, Assembly::SUPERPOSED.stepper(fit).as_mut(), dt, &cfg.forces)?;
         let paper = paper_value(&PAPER_TABLE1, k);
         for (method, s, p) in [("msm", &msm, None), ("averaged", &avg, paper), ("superposed", &sup, None)] {
             rows.push(Row {

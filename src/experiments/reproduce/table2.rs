@@ -48,9 +48,9 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
                 }
                 spec.build()
             })?;
-            let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-            let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-            let sup = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let msm = measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &cfg.forces)?;
+            let avg = measure(&sys, Assembly::AVERAGED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let sup = measure(&sys, Assembly::SUPERPOSED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
             let paper = paper_row.and_then(|r| paper_value(r, k));
             for (method, s, p) in [("msm", &msm, None), ("averaged", &avg, paper), ("superposed", &sup, None)] {
                 rows.push(Row {

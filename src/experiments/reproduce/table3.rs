@@ -119,9 +119,9 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let mut worst_valence = 0.0_f64;
     for (&k, fit) in cfg.stiffness.iter().zip(&fits) {
         let sys = scene_system(scene, k, c)?;
-        let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-        let sup = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let msm = measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let sup = measure(&sys, Assembly::SUPERPOSED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
         let val = measure(&sys, &mut ValenceLoad::default(), dt, &cfg.forces)?;
         let (pm, pr) = (paper_value(&PAPER_TABLE3_MSM, k), paper_value(&PAPER_TABLE3_REG, k));
         for (method, s, p) in [("averaged", &avg, pr), ("superposed", &sup, None)] {
@@ -189,7 +189,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let mut cal_rows = Vec::new();
     for (&kt, fit) in cal_ks.iter().zip(cal_fits) {
         let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit).as_mut(), dt, &cfg.forces)?;
         cal_rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: None });
         done += 1;
         ctx.tick("table3", done, total);
@@ -205,7 +205,7 @@ pub(crate) fn run(ctx: &mut Ctx<'_, '_>) -> Result<Section> {
     let mut worst_cal = 0.0_f64;
     for ((&k, &target), (&kt, fit)) in cfg.stiffness.iter().zip(&k_msm_of).zip(wanted_train.iter().zip(check_fits)) {
         let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit).as_mut(), dt, &cfg.forces)?;
         let err = avg.mean / target - 1.0;
         worst_cal = worst_cal.max(err.abs());
         cal_rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: Some(target) });
