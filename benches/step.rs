@@ -23,9 +23,9 @@ fn step(c: &mut Criterion) {
         let spec = scene::load(name).expect("built-in scene");
         let system = spec.build().expect("valid scene");
         group.throughput(Throughput::Elements(system.springs.len() as u64));
-        for method in Method::ALL {
+        for method in Method::all() {
             for &t in &threads {
-                if method == Method::MsmSimple && t > 1 {
+                if method.name() == "msm-simple" && t > 1 {
                     continue; // serial by design
                 }
                 let pool = thread_pool(t).expect("thread pool");
@@ -60,7 +60,7 @@ fn frames(c: &mut Criterion, group_name: &str, scenes: &[&str], bounds: Option<&
         let spec = scene::load(name).expect("built-in scene");
         let system = spec.build().expect("valid scene");
         group.throughput(Throughput::Elements((system.springs.len() * spec.substeps) as u64));
-        for method in [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed] {
+        for method in Method::DEFAULT {
             for &t in &threads {
                 let pool = thread_pool(t).expect("thread pool");
                 let mut sys = system.clone();

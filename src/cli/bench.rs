@@ -5,6 +5,7 @@
 //! `regcloth::experiments::bench` for what is timed and how.
 
 use super::progress::Progress;
+use clap::builder::TypedValueParser;
 use regcloth::experiments::bench::{self, Method, Timing};
 use regcloth::stepper::StageTimes;
 
@@ -16,10 +17,9 @@ pub struct Args {
     /// (with --quick: warp-cloth-32, warp-cloth-64).
     #[arg(long, value_delimiter = ',')]
     scenes: Vec<String>,
-    /// Methods, comma-separated: msm-semi-implicit, msm-per-spring, msm-per-particle,
-    /// msm-simple, learnt-averaged, learnt-superposed. Default: msm-semi-implicit,
+    /// Methods, comma-separated: any stepper below. Default: msm-semi-implicit,
     /// learnt-averaged, learnt-superposed.
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = methods())]
     methods: Vec<Method>,
     /// Thread counts, comma-separated; `all` is every available core. Default: 1,all.
     #[arg(long, value_delimiter = ',')]
@@ -284,7 +284,7 @@ impl Table {
             .iter()
             .find(|one| one.scene == r.scene && one.method == r.method)
             .map_or(String::new(), |one| format!("{:.2}x", bench::paired_ratio(one, &r)));
-        if r.method == Method::MsmSemiImplicit {
+        if r.method == Method::REFERENCE {
             self.reference.push(r.clone());
         }
         let reference = self.reference.iter().find(|m| m.scene == r.scene && m.threads == r.threads);
@@ -374,12 +374,12 @@ fn print_stage_excess(results: &[bench::CaseResult]) -> anyhow::Result<()> {
     let reference = |r: &bench::CaseResult| {
         results
             .iter()
-            .find(|m| m.method == Method::MsmSemiImplicit && m.scene == r.scene && m.threads == r.threads)
+            .find(|m| m.method == Method::REFERENCE && m.scene == r.scene && m.threads == r.threads)
             .and_then(|m| m.stage_ms_per_step)
     };
     let rows: Vec<_> = results
         .iter()
-        .filter(|r| r.method != Method::MsmSemiImplicit)
+        .filter(|r| r.method != Method::REFERENCE)
         .filter_map(|r| Some((r, r.stage_ms_per_step?.excess_over(&reference(r)?))))
         .collect();
     if rows.is_empty() {
@@ -393,4 +393,10 @@ fn print_stage_excess(results: &[bench::CaseResult]) -> anyhow::Result<()> {
         out!("{}", stage_line(&case_columns(r), cells, 8));
     }
     Ok(())
+}
+
+/// The accepted values of `--methods`: every stepper of the registry, with its description.
+fn methods() -> impl TypedValueParser<Value = Method> {
+    crate::cli::stepper_args::choices(Method::all().map(|m| (m.name(), m.0.description)))
+        .map(|name| name.parse::<Method>().expect("clap accepted one of the registry's names"))
 }

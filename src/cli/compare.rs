@@ -2,7 +2,7 @@
 
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
-use crate::cli::stepper_args::{learnt_stepper, load_model};
+use crate::cli::stepper_args::load_model;
 use regcloth::experiments::compare::{compare_runs, Comparison, Run, RMSE_STEPS};
 use regcloth::stepper::{Assembly, Integrator};
 
@@ -15,10 +15,10 @@ pub struct Args {
     #[arg(long, value_name = "MODEL.json|exact")]
     model: String,
     /// How the learnt spring is assembled.
-    #[arg(long, default_value = "superposed")]
+    #[arg(long, default_value = "superposed", value_parser = crate::cli::stepper_args::assemblies())]
     assembly: Assembly,
     /// The reference integrator.
-    #[arg(long, default_value = "semi-implicit-euler")]
+    #[arg(long, default_value = "semi-implicit-euler", value_parser = crate::cli::stepper_args::integrators())]
     reference: Integrator,
     /// Frames to run (default: enough for 1000 steps, at least the scene's frames).
     #[arg(long)]
@@ -43,7 +43,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = compare_runs(
         &system,
         args.reference.stepper(),
-        learnt_stepper(args.assembly, model),
+        args.assembly.stepper(model),
         spec.dt,
         frames,
         spec.substeps,

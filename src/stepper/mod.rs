@@ -32,6 +32,7 @@ mod learnt_averaged;
 pub mod learnt_frame;
 pub mod learnt_kernels;
 mod learnt_superposed;
+pub mod registry;
 mod semi_implicit_euler;
 mod state_bounds;
 
@@ -39,18 +40,19 @@ pub use diagnostics::{Profiled, StageTimes, StepDiagnostics};
 pub use engine::{FastStepper, StepMethod, Strategy};
 pub use explicit_euler::ExplicitEuler;
 // The stencil's AVX-512F kernels, at the paths the methods' files use.
+pub use grid_stencil::StencilTuning;
 #[cfg(target_arch = "x86_64")]
 use grid_stencil::{load_avx512, spring_rows_avx512};
-pub use grid_stencil::StencilTuning;
 pub use isa::Isa;
 pub use learnt_averaged::{averaged_increment, AveragedMethod, LearntAveraged, SimpleLearntAveraged};
 pub use learnt_superposed::{superposed_increment, LearntSuperposed, SimpleLearntSuperposed, SuperposedMethod};
+pub use registry::{Assembly, Integrator, StepperInfo, STEPPERS};
 pub use semi_implicit_euler::{
     SemiImplicitEuler, SemiImplicitMethod, SimpleSemiImplicitEuler, AUTO_PER_SPRING_MAX_BYTES,
 };
 pub use state_bounds::StateBounds;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::system::System;
 
 /// Advances a system by one step. Implementations own their scratch memory.
@@ -112,94 +114,8 @@ pub fn steps_one_by_one<S: Stepper + ?Sized>(
     None
 }
 
-/// The physics-based integrators, as named on the command line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Integrator {
-    /// Semi-implicit (symplectic) Euler.
-    SemiImplicitEuler,
-    /// Explicit (forward) Euler.
-    ExplicitEuler,
-}
-
-impl Integrator {
-    /// All integrators.
-    pub const ALL: [Integrator; 2] = [Integrator::SemiImplicitEuler, Integrator::ExplicitEuler];
-
-    /// The stepper for this integrator.
-    #[must_use]
-    pub fn stepper(self) -> Box<dyn Stepper> {
-        match self {
-            Integrator::SemiImplicitEuler => Box::new(SemiImplicitEuler::default()),
-            Integrator::ExplicitEuler => Box::new(ExplicitEuler::default()),
-        }
-    }
-
-    /// The name used on the command line and in tables.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Integrator::SemiImplicitEuler => "semi-implicit-euler",
-            Integrator::ExplicitEuler => "explicit-euler",
-        }
-    }
-}
-
-impl std::str::FromStr for Integrator {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Integrator::ALL
-            .into_iter()
-            .find(|i| i.name() == s)
-            .ok_or_else(|| Error::invalid("integrator", s, "expected semi-implicit-euler or explicit-euler"))
-    }
-}
-
 /// Checks a time step ([`crate::spring_model::check_step`]).
 pub use crate::spring_model::check_step as check_dt;
-
-/// How a learnt spring is assembled into a structure.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Assembly {
-    /// The paper's: predictions with the particle's own velocity, averaged over its springs.
-    Averaged,
-    /// Ours: spring terms with relative velocities, summed like forces; drift applied once.
-    Superposed,
-}
-
-impl Assembly {
-    /// Both assemblies.
-    pub const ALL: [Assembly; 2] = [Assembly::Averaged, Assembly::Superposed];
-
-    /// The stepper of this assembly for `model`.
-    #[must_use]
-    pub fn stepper<M: crate::spring_model::SpringModel + 'static>(self, model: M) -> Box<dyn Stepper> {
-        match self {
-            Assembly::Averaged => Box::new(LearntAveraged::new(model)),
-            Assembly::Superposed => Box::new(LearntSuperposed::new(model)),
-        }
-    }
-
-    /// The name used on the command line.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Assembly::Averaged => "averaged",
-            Assembly::Superposed => "superposed",
-        }
-    }
-}
-
-impl std::str::FromStr for Assembly {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        Assembly::ALL
-            .into_iter()
-            .find(|a| a.name() == s)
-            .ok_or_else(|| Error::invalid("assembly", s, "expected averaged or superposed"))
-    }
-}
 
 #[cfg(test)]
 mod tests {

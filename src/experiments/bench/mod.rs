@@ -36,11 +36,9 @@
 use crate::error::{Error, Result};
 use crate::learning::{LinearSpring, TrainingFrame};
 use crate::scene::{self, SceneSpec};
-use crate::stepper::{
-    LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, StageTimes, StateBounds, Stepper,
-    Strategy,
-};
+use crate::stepper::{Assembly, Integrator, StageTimes, StateBounds, Stepper, StepperInfo, STEPPERS};
 use crate::system::System;
+use std::sync::Arc;
 use std::time::Instant;
 
 mod bounds;
@@ -61,49 +59,33 @@ pub const QUICK_SCENES: [&str; 2] = ["warp-cloth-32", "warp-cloth-64"];
 /// that a scene the default guard would stop still gets a whole timing.
 pub const UNREACHED_BOUNDS: StateBounds = StateBounds { max_speed: 1e300, max_stretch_ratio: 1e150 };
 
-/// A stepping method that can be benchmarked.
+/// A stepping method that can be benchmarked: any stepper of the registry
+/// ([`crate::stepper::STEPPERS`]), by its stepper name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// The fast reference semi-implicit Euler, as every command uses it ([`Strategy::Auto`]).
-    MsmSemiImplicit,
-    /// The fast reference with [`Strategy::PerSpring`] forced.
-    MsmPerSpring,
-    /// The fast reference with [`Strategy::PerParticle`] forced.
-    MsmPerParticle,
-    /// The simple serial reference, [`SimpleSemiImplicitEuler`].
-    MsmSimple,
-    /// The paper's learnt spring, averaged assembly ([`LearntAveraged`]).
-    LearntAveraged,
-    /// The learnt spring, superposed assembly ([`LearntSuperposed`]).
-    LearntSuperposed,
-}
+#[serde(transparent)]
+pub struct Method(pub &'static StepperInfo);
 
 impl Method {
-    /// Every method, in table order.
-    pub const ALL: [Method; 6] = [
-        Method::MsmSemiImplicit,
-        Method::MsmPerSpring,
-        Method::MsmPerParticle,
-        Method::MsmSimple,
-        Method::LearntAveraged,
-        Method::LearntSuperposed,
-    ];
+    /// The fast reference semi-implicit Euler, as every command uses it: the row every other
+    /// method is compared with.
+    pub const REFERENCE: Method = Method(Integrator::SEMI_IMPLICIT_EULER.info());
+    /// The paper's learnt spring, averaged assembly.
+    pub const AVERAGED: Method = Method(Assembly::AVERAGED.info());
+    /// The learnt spring, superposed assembly.
+    pub const SUPERPOSED: Method = Method(Assembly::SUPERPOSED.info());
 
     /// The methods of the default benchmark.
-    pub const DEFAULT: [Method; 3] = [Method::MsmSemiImplicit, Method::LearntAveraged, Method::LearntSuperposed];
+    pub const DEFAULT: [Method; 3] = [Method::REFERENCE, Method::AVERAGED, Method::SUPERPOSED];
+
+    /// Every method, in registry order.
+    pub fn all() -> impl Iterator<Item = Method> {
+        STEPPERS.iter().map(Method)
+    }
 
     /// The name on the command line and in results.
     #[must_use]
     pub fn name(self) -> &'static str {
-        match self {
-            Method::MsmSemiImplicit => "msm-semi-implicit",
-            Method::MsmPerSpring => "msm-per-spring",
-            Method::MsmPerParticle => "msm-per-particle",
-            Method::MsmSimple => "msm-simple",
-            Method::LearntAveraged => "learnt-averaged",
-            Method::LearntSuperposed => "learnt-superposed",
-        }
+        self.0.name
     }
 
     /// A stepper of this method for `spec`, whose system is `system`.
@@ -112,30 +94,23 @@ impl Method {
     /// ([`LinearSpring::analytic`] of its `k`, `c`, the scene's `dt`, the first particle's mass
     /// and the first spring's rest length): what a fit of clean data recovers.
     pub fn stepper(self, spec: &SceneSpec, system: &System) -> Result<Box<dyn Stepper>> {
-        let model = || -> Result<LinearSpring> {
-            if system.springs.is_empty() {
-                return Err(Error::invalid("scene", &spec.name, "the learnt methods need at least one spring"));
-            }
-            let sp = &system.springs;
-            let frame = TrainingFrame { dt: spec.dt, mass: system.particles.mass[0], rest_length: sp.rest_length[0] };
-            Ok(LinearSpring::analytic(sp.stiffness[0], sp.damping[0], frame))
-        };
-        Ok(match self {
-            Method::LearntAveraged => Box::new(LearntAveraged::new(model()?)),
-            Method::LearntSuperposed => Box::new(LearntSuperposed::new(model()?)),
-            Method::MsmSemiImplicit => Box::new(SemiImplicitEuler::default()),
-            Method::MsmPerSpring => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerSpring)),
-            Method::MsmPerParticle => Box::new(SemiImplicitEuler::with_strategy(Strategy::PerParticle)),
-            Method::MsmSimple => Box::new(SimpleSemiImplicitEuler::default()),
-        })
+        if !self.0.is_learnt() {
+            return self.0.build(None);
+        }
+        if system.springs.is_empty() {
+            return Err(Error::invalid("scene", &spec.name, "the learnt methods need at least one spring"));
+        }
+        let sp = &system.springs;
+        let frame = TrainingFrame { dt: spec.dt, mass: system.particles.mass[0], rest_length: sp.rest_length[0] };
+        self.0.build(Some(Arc::new(LinearSpring::analytic(sp.stiffness[0], sp.damping[0], frame))))
     }
 }
 
 impl std::str::FromStr for Method {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        Method::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| {
-            let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+        Method::all().find(|m| m.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = Method::all().map(Method::name).collect();
             Error::invalid("method", s, format!("expected one of {}", names.join(", ")))
         })
     }
@@ -495,7 +470,7 @@ mod tests {
 
     #[test]
     fn method_names_round_trip() {
-        for m in Method::ALL {
+        for m in Method::all() {
             assert_eq!(m.name().parse::<Method>().unwrap(), m);
         }
         let err = "msm-fast".parse::<Method>().unwrap_err().to_string();
@@ -504,7 +479,7 @@ mod tests {
 
     #[test]
     fn a_quick_case_reports_consistent_fields() {
-        let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 2 };
+        let case = Case { scene: "warp-cloth-32".into(), method: Method::REFERENCE, threads: 2 };
         let timing =
             Timing { samples: 3, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: false, rounds: 1 };
         let r = run_case(&case, &timing).unwrap();
@@ -521,7 +496,7 @@ mod tests {
     #[test]
     fn every_method_runs_a_quick_case() {
         let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: true, stages: true, rounds: 1 };
-        for method in Method::ALL {
+        for method in Method::all() {
             let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
             let r = run_case(&case, &timing).unwrap();
             assert!(r.finite && r.guarded && r.ms_per_step > 0.0, "{method}");
@@ -543,7 +518,7 @@ mod tests {
     #[test]
     fn two_threads_record_their_waits_for_each_other() {
         let timing = Timing { samples: 1, min_sample_ms: 0.0, warmup_ms: 0.0, guarded: false, stages: true, rounds: 1 };
-        let case = Case { scene: "cloth-32x32".into(), method: Method::MsmSemiImplicit, threads: 2 };
+        let case = Case { scene: "cloth-32x32".into(), method: Method::REFERENCE, threads: 2 };
         let r = run_case(&case, &timing).unwrap();
         let st = r.stage_ms_per_step.expect("a stencil step has stages");
         assert!(st.wait > 0.0 && st.wait.is_finite(), "{st:?}");
@@ -563,7 +538,7 @@ mod tests {
 
     #[test]
     fn zero_threads_and_samples_are_rejected() {
-        let case = Case { scene: "warp-cloth-32".into(), method: Method::MsmSemiImplicit, threads: 0 };
+        let case = Case { scene: "warp-cloth-32".into(), method: Method::REFERENCE, threads: 0 };
         assert!(run_case(&case, &Timing::quick()).unwrap_err().to_string().contains("threads"));
         let case = Case { threads: 1, ..case };
         let timing = Timing { samples: 0, ..Timing::quick() };
@@ -578,7 +553,7 @@ mod tests {
         let ms = median(samples);
         CaseResult {
             scene: "warp-cloth-32".into(),
-            method: Method::LearntSuperposed,
+            method: Method::SUPERPOSED,
             threads: 2,
             particles: 1024,
             springs: 5826,
@@ -660,7 +635,7 @@ mod tests {
 
     #[test]
     fn run_cases_runs_every_case_once_per_round_and_merges_them() {
-        let cases: Vec<Case> = [Method::MsmSemiImplicit, Method::LearntSuperposed]
+        let cases: Vec<Case> = [Method::REFERENCE, Method::SUPERPOSED]
             .into_iter()
             .map(|method| Case { scene: "cloth-12x10".into(), method, threads: 1 })
             .collect();

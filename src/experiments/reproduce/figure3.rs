@@ -172,9 +172,9 @@ pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
 /// The final states of `sys` under the reference and both assemblies of `fit`.
 fn hang(ctx: &Ctx<'_, '_>, sys: System, k: f64, fit: LinearFit) -> Result<Cloth> {
     let (dt, steps) = (ctx.cfg.dt, ctx.cfg.figure3.steps);
-    let reference = final_state(&sys, Integrator::SemiImplicitEuler.stepper(), dt, steps)?;
-    let averaged = final_state(&sys, Assembly::Averaged.stepper(fit.clone()), dt, steps)?;
-    let superposed = final_state(&sys, Assembly::Superposed.stepper(fit), dt, steps)?;
+    let reference = final_state(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper(), dt, steps)?;
+    let averaged = final_state(&sys, Assembly::AVERAGED.stepper(fit.clone()), dt, steps)?;
+    let superposed = final_state(&sys, Assembly::SUPERPOSED.stepper(fit), dt, steps)?;
     Ok(Cloth { k, sys, reference, averaged, superposed })
 }
 
@@ -188,8 +188,8 @@ fn animate(ctx: &Ctx<'_, '_>, sys: &System, model: &LinearFit, dt: f64) -> Resul
     }
     let run = crate::experiments::compare::compare(
         sys,
-        Integrator::SemiImplicitEuler.stepper(),
-        Assembly::Averaged.stepper(model.clone()),
+        Integrator::SEMI_IMPLICIT_EULER.stepper(),
+        Assembly::AVERAGED.stepper(model.clone()),
         dt,
         frames,
         animation_substeps(f3),

@@ -14,11 +14,13 @@ use super::report::{num, table, write_csv, write_json, Block};
 use super::{plot, scene_system, train, Ctx, ReproduceConfig, Section, StabilityConfig};
 use crate::error::{Error, Result};
 use crate::learning::{LinearSpring, TrainingFrame};
-use crate::stepper::{Assembly, Integrator, Stepper};
+use crate::stepper::registry::{self, SharedModel};
+use crate::stepper::{Stepper, StepperInfo};
 use crate::system::System;
 use crate::Simulation;
 use glam::DVec3;
 use nalgebra::{DMatrix, Matrix2};
+use std::sync::Arc;
 
 /// One row of `stability.csv`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -177,8 +179,11 @@ pub fn round_sig(v: f64, sig: i32) -> f64 {
     (v * p).round() / p
 }
 
-/// The four steppers of the sweep, by their names in `stability.csv`.
-const METHODS: [&str; 4] = ["msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"];
+/// The steppers of the sweep: every stepper the command line chooses
+/// ([`registry::chosen`]), by its name in `stability.csv`.
+fn methods() -> impl Iterator<Item = &'static StepperInfo> {
+    registry::chosen()
+}
 
 /// Everything the stability sweep computes.
 pub(crate) struct Results {
@@ -254,23 +259,17 @@ fn run_cell(
     model: LinearSpring,
     rows: &mut Vec<Row>,
 ) -> Result<()> {
-    for method in METHODS {
-        let mk = || -> Box<dyn Stepper> {
-            match method {
-                "msm-semi-implicit" => Integrator::SemiImplicitEuler.stepper(),
-                "msm-explicit" => Integrator::ExplicitEuler.stepper(),
-                "learnt-averaged" => Assembly::Averaged.stepper(model),
-                _ => Assembly::Superposed.stepper(model),
-            }
-        };
-        let mut sim = Simulation::new(sys.clone(), mk(), dt)?;
+    let model: SharedModel = Arc::new(model);
+    for method in methods() {
+        let mk = || method.build(method.is_learnt().then(|| model.clone()));
+        let mut sim = Simulation::new(sys.clone(), mk()?, dt)?;
         let (stable, steps) = match sim.run(st.steps) {
             Ok(()) => (true, st.steps),
             Err(Error::Diverged(d)) => (false, d.step),
             Err(e) => return Err(e),
         };
-        let rho = linear_spectral_radius(sys, mk().as_mut(), dt).unwrap_or(f64::NAN);
-        rows.push(Row { method: method.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
+        let rho = linear_spectral_radius(sys, mk()?.as_mut(), dt).unwrap_or(f64::NAN);
+        rows.push(Row { method: method.name.into(), k, dt, stable, steps_completed: steps, spectral_radius: rho });
     }
     Ok(())
 }
@@ -320,9 +319,9 @@ fn plot_map(ctx: &Ctx<'_, '_>, r: &Results) -> Result<()> {
             (bound_k(mu, 10f64.powf(ld)).log10(), ld)
         })
         .collect();
-    let charts: Vec<plot::ClassMap> = METHODS
-        .iter()
-        .map(|&m| plot::ClassMap {
+    let charts: Vec<plot::ClassMap> = methods()
+        .map(|m| m.name)
+        .map(|m| plot::ClassMap {
             title: m.into(),
             x_label: "k (N/m)".into(),
             y_label: "Δt (s)".into(),
@@ -342,12 +341,21 @@ fn plot_map(ctx: &Ctx<'_, '_>, r: &Results) -> Result<()> {
     plot::save(&plot::Panels { charts, cols: 2 }, ctx.out, "stability", (1000, 800))
 }
 
+/// The header of [`best_rows`]: Δt, the bound, then one column per stepper.
+fn best_header() -> Vec<String> {
+    let mut header: Vec<String> = vec!["Δt".into(), "bound 4/(λmax Δt²)".into()];
+    for (i, m) in methods().enumerate() {
+        header.push(if i == 0 { format!("largest stable k: {}", m.name) } else { m.name.into() });
+    }
+    header
+}
+
 /// Largest stable k per stepper and Δt.
 fn best_rows(st: &StabilityConfig, r: &Results) -> Vec<Vec<String>> {
     let mut best_rows = Vec::new();
     for &dt in &st.dts {
         let mut row = vec![num(dt, 3), num(bound_k(r.mu, dt), 4)];
-        for m in METHODS {
+        for m in methods().map(|m| m.name) {
             let best =
                 r.rows.iter().filter(|r| r.method == m && r.dt == dt && r.stable).map(|r| r.k).fold(0.0, f64::max);
             row.push(if best > 0.0 { num(best, 4) } else { "none".into() });
@@ -415,7 +423,7 @@ fn blocks(st: &StabilityConfig, r: &Results) -> Vec<Block> {
              unit masses) is λmax = {mu:.4}·k (a valence-based Gershgorin bound gives {gersh:.4}·k; the largest \
              valence is {max_valence}). So semi-implicit Euler needs k ≤ 4/(λmax Δt²)."
         )),
-        table(&["Δt", "bound 4/(λmax Δt²)", "largest stable k: msm-semi-implicit", "msm-explicit", "learnt-averaged", "learnt-superposed"], best_rows),
+        table(&best_header().iter().map(String::as_str).collect::<Vec<_>>(), best_rows),
         Block::Para(format!(
             "Linear check: for every run we also computed the spectral radius ρ of the stepper's one-step map, \
              linearised at rest by finite differences; ρ ≤ 1 predicts the outcome in {agree} of {} runs{}.",

@@ -71,9 +71,9 @@ pub(crate) fn compute(ctx: &mut Ctx<'_, '_>) -> Result<Results> {
                 }
                 spec.build()
             })?;
-            let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-            let averaged = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-            let superposed = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let msm = measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &cfg.forces)?;
+            let averaged = measure(&sys, Assembly::AVERAGED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+            let superposed = measure(&sys, Assembly::SUPERPOSED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
             let paper = paper_row.and_then(|r| paper_value(r, k));
             for (method, s, p) in
                 [("msm", &msm, None), ("averaged", &averaged, paper), ("superposed", &superposed, None)]

@@ -198,9 +198,9 @@ fn measure_cloths(ctx: &mut Ctx<'_, '_>, total: u64, done: &mut u64) -> Result<V
     let mut entries = Vec::new();
     for (&k, fit) in cfg.stiffness.iter().zip(&fits) {
         let sys = scene_system(&cfg.cloth.scene, k, c)?;
-        let msm = measure(&sys, Integrator::SemiImplicitEuler.stepper().as_mut(), dt, &cfg.forces)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
-        let sup = measure(&sys, Assembly::Superposed.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let msm = measure(&sys, Integrator::SEMI_IMPLICIT_EULER.stepper().as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
+        let sup = measure(&sys, Assembly::SUPERPOSED.stepper(fit.clone()).as_mut(), dt, &cfg.forces)?;
         let val = measure(&sys, &mut ValenceLoad::default(), dt, &cfg.forces)?;
         entries.push(Entry {
             k,
@@ -227,7 +227,7 @@ fn calibrate(ctx: &mut Ctx<'_, '_>, k_msm: &[f64], total: u64, done: &mut u64) -
     let mut rows = Vec::new();
     for (&kt, fit) in cal_ks.iter().zip(cal_fits) {
         let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit).as_mut(), dt, &cfg.forces)?;
         rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: None });
         *done += 1;
         ctx.tick("table3", *done, total);
@@ -242,7 +242,7 @@ fn calibrate(ctx: &mut Ctx<'_, '_>, k_msm: &[f64], total: u64, done: &mut u64) -
     let mut checks = Vec::new();
     for ((&k, &target), (&kt, fit)) in cfg.stiffness.iter().zip(k_msm).zip(wanted_train.iter().zip(check_fits)) {
         let sys = scene_system(scene, kt, c)?;
-        let avg = measure(&sys, Assembly::Averaged.stepper(fit).as_mut(), dt, &cfg.forces)?;
+        let avg = measure(&sys, Assembly::AVERAGED.stepper(fit).as_mut(), dt, &cfg.forces)?;
         rows.push(CalibrationRow { k_train: kt, k_cloth_averaged: avg.mean, target: Some(target) });
         checks.push(Check { k, target, k_train: kt, averaged: avg.mean });
         *done += 1;
