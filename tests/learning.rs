@@ -174,11 +174,10 @@ fn the_documented_model_file_is_what_generate_and_fit_write() {
     // docs/model-format.md shows the file of `generate --stiffness 100` then `fit`,
     // which are the default settings at k = 100 and the default OLS fit.
     let fit = OlsSettings::default().fit(&generate(&GenerateSettings::for_stiffness(100.0)).unwrap()[0]).unwrap();
-    for doc in ["docs/model-format.md"] {
-        let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(doc)).unwrap();
-        let documented = LinearFit::from_json(first_json_block(&text), doc).unwrap();
-        assert_eq!(documented, fit, "{doc}'s model file is not what `fit` writes");
-    }
+    let doc = "docs/model-format.md";
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(doc)).unwrap();
+    let documented = LinearFit::from_json(first_json_block(&text), doc).unwrap();
+    assert_eq!(documented, fit, "{doc}'s model file is not what `fit` writes");
 }
 
 #[test]
