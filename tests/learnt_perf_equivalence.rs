@@ -3,7 +3,7 @@
 //!
 //! Both claims are bit-identity: the fast kernels evaluate the simple path's formulas with the
 //! same operations in the same order (one evaluation per spring is exact, see
-//! `regcloth::stepper::learnt_kernels`), and every per-particle sum runs in adjacency order
+//! `src/stepper/learnt_kernels.rs`), and every per-particle sum runs in adjacency order
 //! whatever thread computes it.
 
 mod common;

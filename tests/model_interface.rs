@@ -7,8 +7,6 @@ mod common;
 use common::{assert_same, run};
 
 use regcloth::learning::{self, Fit, GenerateSettings, LinearFit, LinearSpring, OlsSettings, SpringModel};
-use regcloth::stepper::kernels::Isa;
-use regcloth::stepper::learnt_kernels::ModelKernel;
 use regcloth::stepper::{LearntAveraged, LearntSuperposed, Stepper, Strategy};
 use regcloth::{Error, System};
 use std::path::Path;
@@ -93,37 +91,16 @@ fn a_loaded_model_gives_the_bits_of_the_linear_type_on_every_assembly_strategy_a
     }
 }
 
-/// A model that is not affine.
-struct Cubic(LinearSpring);
-
-impl SpringModel for Cubic {
-    fn predict(&self, e: f64, v: f64) -> [f64; 2] {
-        let [de, dv] = self.0.predict(e, v);
-        [de - 0.1 * e * e * e, dv]
-    }
-    fn frame(&self) -> learning::TrainingFrame {
-        self.0.frame
-    }
-}
-
 #[test]
-fn a_boxed_linear_model_runs_the_vector_kernels_of_the_linear_type() {
+fn a_linear_model_loaded_from_a_file_reports_its_affine_form() {
+    // What makes every kernel run the linear type's vector code (`learnt_kernels::ModelKernel`,
+    // whose own test covers the choice).
     let (sys, dt) = common::moving_cloth("rope-10");
     let fit = fit_for(&sys, dt);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.json");
     fit.save(&path).unwrap();
-    let linear = fit.spring;
-    let boxed = loaded(&path);
-    assert_eq!(boxed.affine(), Some(linear));
-    let isa = Isa::detect();
-    let expected = isa == Isa::Avx2 && cfg!(target_arch = "x86_64");
-    assert_eq!(ModelKernel::new(isa, &linear).is_vector(), expected);
-    assert_eq!(ModelKernel::new(isa, &boxed).is_vector(), expected, "a boxed linear model runs the vector kernels");
-    assert_eq!(ModelKernel::new(isa, boxed.as_ref()).is_vector(), expected);
-    assert!(!ModelKernel::new(Isa::Plain, &boxed).is_vector());
-    let cubic: Box<dyn SpringModel> = Box::new(Cubic(linear));
-    assert!(!ModelKernel::new(isa, &cubic).is_vector(), "a model that is not affine takes the scalar kernels");
+    assert_eq!(loaded(&path).affine(), Some(fit.spring));
 }
 
 fn model_error(text: &str) -> String {

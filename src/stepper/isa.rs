@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 
 /// The widest instruction set a stepper's kernels may use: all give the same bits.
 ///
-/// The per-spring and per-particle kernels ([`super::kernels`], [`super::learnt_kernels`]) have
+/// The per-spring and per-particle kernels (`kernels.rs`, `learnt_kernels.rs`) have
 /// a plain and an AVX2 form; the grid stencil's stages ([`super::grid_stencil`]) also have
 /// AVX-512F builds, which run where the stepper's `Isa` is not [`Isa::Plain`] and the CPU has
 /// AVX-512F.

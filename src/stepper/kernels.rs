@@ -197,12 +197,6 @@ impl SpringForces {
         self.x.len()
     }
 
-    /// True when empty.
-    #[must_use]
-    pub fn is_empty(&self) -> bool {
-        self.x.is_empty()
-    }
-
     /// Force of spring `s` on its `i`.
     #[must_use]
     #[inline(always)]

@@ -145,6 +145,7 @@ impl<'m, M: SpringModel + ?Sized> ModelKernel<'m, M> {
 
     /// True if this kernel runs the AVX2 forms (an affine model on an AVX2 CPU).
     #[must_use]
+    #[cfg(test)]
     pub fn is_vector(&self) -> bool {
         self.linear.is_some()
     }
@@ -728,46 +729,38 @@ pub const SUPERPOSED_PER_SPRING_MAX_SPRINGS: usize = 1 << 23;
 /// [`super::Strategy::Auto`].
 pub const AVERAGED_PER_SPRING_MAX_SPRINGS: usize = 1 << 19;
 
-/// What the fast learnt steppers read besides the particle state, built by `prepare`.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct LearntLayout {
-    /// The reference stepper's layout: spring classes, neighbours, signed springs, ISA.
-    pub layout: super::kernels::StepLayout,
-    /// Training-frame scales per spring class.
-    pub frames: ClassFrames,
-    /// The strategy settled on (never `Auto`).
-    pub chosen: super::Strategy,
-}
 
-impl LearntLayout {
-    /// Builds the layout of `system` for a model trained at rest length
-    /// `training_rest_length`; `strategy` `Auto` picks per spring for scenes of at most
-    /// `per_spring_max_springs` springs, per particle beyond.
-    pub fn build(
-        system: &crate::system::System,
-        training_rest_length: f64,
-        strategy: super::Strategy,
-        per_spring_max_springs: usize,
-        plain: bool,
-    ) -> crate::error::Result<Self> {
-        use super::Strategy;
-        let mut layout = super::kernels::StepLayout::build(system)?;
-        if plain {
-            layout.isa = Isa::Plain;
+#[cfg(test)]
+mod model_kernel_tests {
+    use super::*;
+    use crate::spring_model::TrainingFrame;
+
+    /// A model that is not affine.
+    struct Cubic(LinearSpring);
+
+    impl SpringModel for Cubic {
+        fn predict(&self, e: f64, v: f64) -> [f64; 2] {
+            let [de, dv] = self.0.predict(e, v);
+            [de - 0.1 * e * e * e, dv]
         }
-        let frames = class_frames(&layout.classes.classes, training_rest_length);
-        let chosen = match strategy {
-            Strategy::Auto if system.springs.len() <= per_spring_max_springs => Strategy::PerSpring,
-            Strategy::Auto => Strategy::PerParticle,
-            s => s,
-        };
-        Ok(LearntLayout { layout, frames, chosen })
+        fn frame(&self) -> TrainingFrame {
+            self.0.frame
+        }
     }
 
-    /// True if built for a system of this shape.
-    #[must_use]
-    pub fn fits(&self, system: &crate::system::System) -> bool {
-        self.layout.neighbours.len() == system.adjacency.spring.len()
-            && self.layout.classes.of_spring.len() == system.springs.len()
+    /// A linear model runs the vector kernels on an AVX2 CPU, boxed or not; a model that is not
+    /// affine, or the plain ISA, the scalar ones.
+    #[test]
+    fn affine_models_and_only_they_run_the_vector_kernels() {
+        let linear = fitted_looking_model().0;
+        let boxed: Box<dyn SpringModel> = Box::new(linear);
+        let isa = Isa::detect();
+        let expected = isa == Isa::Avx2 && cfg!(target_arch = "x86_64");
+        assert_eq!(ModelKernel::new(isa, &linear).is_vector(), expected);
+        assert_eq!(ModelKernel::new(isa, &boxed).is_vector(), expected, "a boxed linear model runs the vector kernels");
+        assert_eq!(ModelKernel::new(isa, boxed.as_ref()).is_vector(), expected);
+        assert!(!ModelKernel::new(Isa::Plain, &boxed).is_vector());
+        let cubic: Box<dyn SpringModel> = Box::new(Cubic(linear));
+        assert!(!ModelKernel::new(isa, &cubic).is_vector(), "a model that is not affine takes the scalar kernels");
     }
 }

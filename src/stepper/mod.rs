@@ -15,7 +15,7 @@
 //! ([`StepMethod`]: each method's terms and update). How they run a step is their
 //! [`Strategy`]: on a grid cloth all three use the row stencil of [`grid_stencil`] (no index
 //! lists, every loop vectorised); elsewhere the per-spring or per-particle kernels of
-//! [`kernels`] and [`learnt_kernels`]. Every strategy gives the bits of the stepper's simple
+//! `kernels.rs` and `learnt_kernels.rs`. Every strategy gives the bits of the stepper's simple
 //! twin, on any number of threads.
 //!
 //! [`Stepper`] holds only what stepping needs. What a stepper reports about its steps (its
@@ -27,10 +27,10 @@ mod engine;
 mod explicit_euler;
 pub mod grid_stencil;
 pub mod isa;
-pub mod kernels;
+pub(crate) mod kernels;
 mod learnt_averaged;
-pub mod learnt_frame;
-pub mod learnt_kernels;
+pub(crate) mod learnt_frame;
+pub(crate) mod learnt_kernels;
 mod learnt_superposed;
 pub mod registry;
 mod semi_implicit_euler;

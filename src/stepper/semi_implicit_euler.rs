@@ -74,7 +74,7 @@ pub const AUTO_PER_SPRING_MAX_BYTES: usize = 4 << 20;
 /// The fast semi-implicit Euler: the [`FastStepper`] engine over [`SemiImplicitMethod`].
 /// Owns its layout and scratch buffers; `step` does not allocate.
 ///
-/// `prepare` reads the springs' parameters and topology into its [`StepLayout`]: call it again
+/// `prepare` reads the springs' parameters and topology into its layout: call it again
 /// (as [`crate::Simulation::new`] does) after changing them. Particle masses, pins and
 /// external forces are read at every step.
 pub type SemiImplicitEuler = FastStepper<SemiImplicitMethod>;
@@ -88,7 +88,7 @@ impl FastStepper<SemiImplicitMethod> {
 }
 
 /// The reference semi-implicit Euler as a [`StepMethod`]: spring forces, then the kick and
-/// drift of [`kernels::kick_drift`].
+/// drift of `kernels::kick_drift`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct SemiImplicitMethod;
 

@@ -52,7 +52,7 @@
 //! A particle's sum is `0 + t₁ + t₂ + …` over its adjacency entries in adjacency order, as in
 //! [`System::spring_forces_into`] and the learnt simple steppers: [`GridStencil::detect`] checks
 //! that every particle's entries follow one order of the offsets. A term seen from the
-//! spring's end is `−t` exactly (see [`super::kernels`] and [`super::learnt_kernels`]), and a
+//! spring's end is `−t` exactly (see `kernels.rs` and `learnt_kernels.rs`), and a
 //! term for a spring that does not exist is a padded `±0`, which leaves a sum unchanged: a sum
 //! that starts at `+0` is never `−0`, and `s + 0 = s − 0 = s` for every other `s`. The result
 //! is the simple steppers' bits, for any number of blocks and threads
