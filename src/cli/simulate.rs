@@ -78,20 +78,7 @@ impl Args {
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
     let guard = args.guard()?;
-    let frames = match (args.frames, args.duration) {
-        (Some(f), _) => f,
-        (None, Some(d)) => {
-            if !(d.is_finite() && d >= 0.0) {
-                return Err(regcloth::Error::invalid("duration", d, "must be a non-negative number of seconds").into());
-            }
-            let f = (d / spec.frame_dt()).ceil();
-            if f > u32::MAX as f64 {
-                return Err(regcloth::Error::invalid("duration", d, format!("needs {f:e} frames; too many")).into());
-            }
-            f as usize
-        }
-        (None, None) => spec.frames,
-    };
+    let frames = frames_of(&args, &spec)?;
     // Every output is checked before the run, not after it.
     args.export.check(Some(frames + 1), 1)?;
     if let Some(path) = &args.out {
@@ -106,71 +93,109 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let stepper_name = sim.stepper_name();
     let context = || format!("{} with {}", spec.name, stepper_name);
     let mut recorded = None;
-    match &args.out {
+    let result = match &args.out {
         _ if args.export.any() => {
             // Exporters need every frame: record in memory, then write the CSV atomically.
             let t = Instant::now();
             let result = sim.record(frames, spec.substeps, |f| progress.set(f as u64));
             stepping += t.elapsed();
-            let trajectory = match result {
-                Ok(t) => t,
-                Err(e) => {
-                    progress.finish();
-                    return Err(anyhow::Error::from(e).context(context()));
-                }
-            };
-            if let Some(path) = &args.out {
-                trajectory.save_csv(path)?;
-            }
-            recorded = Some(trajectory);
+            result.map(|trajectory| recorded = Some(trajectory)).map_err(|e| anyhow::Error::from(e).context(context()))
         }
         None => {
             let t = Instant::now();
             let result = sim.run_frames(frames, spec.substeps, |f| progress.set(f as u64));
             stepping += t.elapsed();
-            if let Err(e) = result {
-                progress.finish();
-                return Err(anyhow::Error::from(e).context(context()));
-            }
+            result.map_err(|e| anyhow::Error::from(e).context(context()))
         }
-        Some(path) => {
-            // The run happens inside the atomic writer: on divergence the writer is aborted
-            // and the temporary file removed.
-            let mut failure: Option<regcloth::Error> = None;
-            let watch = crate::cli::interrupt::InterruptWatch::install();
-            let written = regcloth::io::write_atomic(path, |w| {
-                write_csv_header(w)?;
-                write_csv_frame(w, 0, &sim.system.particles.position)?;
-                for f in 1..=frames {
-                    let t = Instant::now();
-                    let r = sim.run(spec.substeps as u64);
-                    stepping += t.elapsed();
-                    if let Err(e) = r {
-                        failure = Some(e);
-                        return Err(std::io::Error::other("simulation stopped"));
-                    }
-                    write_csv_frame(w, f, &sim.system.particles.position)?;
-                    progress.set(f as u64);
-                    if watch.received().is_some() {
-                        return Err(std::io::Error::other("interrupted"));
-                    }
-                }
-                Ok(())
-            });
-            if let Some(interrupted) = watch.received() {
-                progress.finish();
-                return Err(interrupted.into());
-            }
-            drop(watch);
-            if let Some(e) = failure {
-                progress.finish();
-                return Err(anyhow::Error::from(e).context(context()));
-            }
-            written?;
-        }
+        Some(path) => stream_csv(&mut sim, path, (frames, spec.substeps), &mut stepping, &mut progress, &context),
+    };
+    if let Err(e) = result {
+        progress.finish();
+        return Err(e);
+    }
+    if let (Some(path), Some(trajectory)) = (&args.out, &recorded) {
+        trajectory.save_csv(path)?;
     }
     let wall = start.elapsed();
     progress.finish();
+    print_summary(&args, &spec, &sim, frames, wall, stepping)?;
+    if let Some(trajectory) = &recorded {
+        args.export.write(&[(spec.name.as_str(), trajectory)])?;
+    }
+    Ok(())
+}
+
+/// The frames to run: `--frames`, else `--duration` rounded up to whole frames, else the
+/// scene's.
+fn frames_of(args: &Args, spec: &regcloth::scene::SceneSpec) -> anyhow::Result<usize> {
+    Ok(match (args.frames, args.duration) {
+        (Some(f), _) => f,
+        (None, Some(d)) => {
+            if !(d.is_finite() && d >= 0.0) {
+                return Err(regcloth::Error::invalid("duration", d, "must be a non-negative number of seconds").into());
+            }
+            let f = (d / spec.frame_dt()).ceil();
+            if f > u32::MAX as f64 {
+                return Err(regcloth::Error::invalid("duration", d, format!("needs {f:e} frames; too many")).into());
+            }
+            f as usize
+        }
+        (None, None) => spec.frames,
+    })
+}
+
+/// Runs `frames` frames of `substeps` steps inside the atomic writer of `path`, one CSV frame
+/// after each: on divergence or an interruption the writer is aborted and the temporary file
+/// removed. A failed step's error names the run (`context`); an interruption or a failed
+/// write comes back as it is.
+fn stream_csv(
+    sim: &mut Simulation,
+    path: &std::path::Path,
+    (frames, substeps): (usize, usize),
+    stepping: &mut Duration,
+    progress: &mut Progress,
+    context: &dyn Fn() -> String,
+) -> anyhow::Result<()> {
+    let mut failure: Option<regcloth::Error> = None;
+    let watch = crate::cli::interrupt::InterruptWatch::install();
+    let written = regcloth::io::write_atomic(path, |w| {
+        write_csv_header(w)?;
+        write_csv_frame(w, 0, &sim.system.particles.position)?;
+        for f in 1..=frames {
+            let t = Instant::now();
+            let r = sim.run(substeps as u64);
+            *stepping += t.elapsed();
+            if let Err(e) = r {
+                failure = Some(e);
+                return Err(std::io::Error::other("simulation stopped"));
+            }
+            write_csv_frame(w, f, &sim.system.particles.position)?;
+            progress.set(f as u64);
+            if watch.received().is_some() {
+                return Err(std::io::Error::other("interrupted"));
+            }
+        }
+        Ok(())
+    });
+    if let Some(interrupted) = watch.received() {
+        return Err(interrupted.into());
+    }
+    drop(watch);
+    if let Some(e) = failure {
+        return Err(anyhow::Error::from(e).context(context()));
+    }
+    Ok(written?)
+}
+
+/// Prints the run's summary on stdout.
+fn print_summary(
+    args: &Args,
+    spec: &regcloth::scene::SceneSpec,
+    sim: &Simulation,
+    frames: usize,
+    wall: Duration,
+    stepping: Duration,
+) -> anyhow::Result<()> {
     let energy = sim.system.energy();
     let (stretch, spring) = sim.system.max_stretch();
     out!("scene            {}", spec.name);
@@ -199,9 +224,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     if let Some(path) = &args.out {
         out!("trajectory       {} ({} frames + frame 0)", path.display(), frames);
-    }
-    if let Some(trajectory) = &recorded {
-        args.export.write(&[(spec.name.as_str(), trajectory)])?;
     }
     Ok(())
 }

@@ -101,20 +101,7 @@ fn vec3s(points: impl Iterator<Item = glam::DVec3>) -> Vec<f32> {
 /// [`sample_frames`](super::gif::sample_frames). A shorter run holds its last frame. `fps` is
 /// used for times only when the runs' `frame_dt` is unknown.
 pub fn glb_bytes(runs: &[(&str, &Trajectory)], frames: &[usize], fps: f64) -> Result<Vec<u8>> {
-    check_runs(runs)?;
-    if frames.is_empty() {
-        return Err(Error::invalid("frames", "[]", "need at least one frame to export"));
-    }
-    if !(fps.is_finite() && fps > 0.0) {
-        return Err(Error::invalid("fps", fps, "must be a positive number"));
-    }
-    if let Some(w) = frames.windows(2).find(|w| w[1] <= w[0]) {
-        return Err(Error::invalid("frames", format!("{} then {}", w[0], w[1]), "must increase"));
-    }
-    let longest = runs.iter().map(|(_, t)| t.frames()).max().unwrap_or(0);
-    if let Some(&f) = frames.iter().find(|&&f| f >= longest) {
-        return Err(Error::invalid("frames", f, format!("the longest run has {longest} frames")));
-    }
+    check_export(runs, frames, fps)?;
     let dt = runs.iter().map(|(_, t)| t.frame_dt).find(|d| *d > 0.0).unwrap_or(0.0);
     let times: Vec<f32> =
         frames.iter().enumerate().map(|(k, &f)| if dt > 0.0 { f as f64 * dt } else { k as f64 / fps } as f32).collect();
@@ -129,47 +116,7 @@ pub fn glb_bytes(runs: &[(&str, &Trajectory)], frames: &[usize], fps: f64) -> Re
     let mut offset_x = 0.0;
     for (r, (label, run)) in runs.iter().enumerate() {
         let frame = |f: usize| run.frame(f.min(run.frames() - 1));
-        let topo = &run.topology;
-        let base = frame(frames[0]);
-        let is_grid = matches!(topo, Topology::Grid { .. });
-        let base_pos = vec3s(base.iter().copied());
-        let pos_acc = b.floats(&base_pos, "VEC3", Some(ARRAY_BUFFER), true);
-        let mut attributes = json!({"POSITION": pos_acc});
-        let base_n = vertex_normals(base, topo);
-        if is_grid {
-            attributes["NORMAL"] = json!(b.floats(&vec3s(base_n.iter().copied()), "VEC3", Some(ARRAY_BUFFER), false));
-            let uv: Vec<f32> = uvs(topo, base.len()).iter().flat_map(|[u, v]| [*u as f32, *v as f32]).collect();
-            attributes["TEXCOORD_0"] = json!(b.floats(&uv, "VEC2", Some(ARRAY_BUFFER), false));
-        }
-        let (mode, index_data): (u32, Vec<u32>) = match *topo {
-            Topology::Grid { .. } => (4, triangles(topo).into_iter().flatten().collect()),
-            Topology::Line { .. } => (1, super::mesh::segments(topo).into_iter().flatten().collect()),
-            Topology::Points => (0, Vec::new()),
-        };
-        let mut targets = Vec::with_capacity(n_targets);
-        let mut names = Vec::with_capacity(n_targets);
-        for (k, &f) in frames.iter().enumerate().skip(1) {
-            let s = frame(f);
-            let d = vec3s(s.iter().zip(base).map(|(p, p0)| *p - *p0));
-            let mut t = json!({"POSITION": b.floats(&d, "VEC3", Some(ARRAY_BUFFER), true)});
-            if is_grid {
-                let n = vertex_normals(s, topo);
-                let dn = vec3s(n.iter().zip(&base_n).map(|(a, a0)| *a - *a0));
-                t["NORMAL"] = json!(b.floats(&dn, "VEC3", Some(ARRAY_BUFFER), false));
-            }
-            targets.push(t);
-            names.push(format!("frame_{k:04}"));
-        }
-        let mut prim = json!({"attributes": attributes, "mode": mode, "material": 0});
-        if !index_data.is_empty() {
-            prim["indices"] = json!(b.indices(&index_data));
-        }
-        let mut mesh = json!({"name": label, "primitives": [prim]});
-        if n_targets > 0 {
-            mesh["primitives"][0]["targets"] = json!(targets);
-            mesh["weights"] = json!(vec![0.0f32; n_targets]);
-            mesh["extras"] = json!({"targetNames": names});
-        }
+        let mesh = run_mesh(&mut b, label, run, frames);
         meshes.push(mesh);
         let mut node = json!({"name": label, "mesh": r});
         if offset_x != 0.0 {
@@ -182,12 +129,7 @@ pub fn glb_bytes(runs: &[(&str, &Trajectory)], frames: &[usize], fps: f64) -> Re
             offset_x = 1.2 * bx.size().x.max(bx.size().y).max(1e-3);
         }
         if let Some(time_acc) = time_acc {
-            // Weight k−1 rises to 1 at time k: a one-hot row per keyframe (row 0 all zero).
-            let mut w = vec![0.0f32; frames.len() * n_targets];
-            for k in 1..frames.len() {
-                w[k * n_targets + (k - 1)] = 1.0;
-            }
-            let out = b.floats(&w, "SCALAR", None, false);
+            let out = keyframe_weights(&mut b, frames.len());
             samplers.push(json!({"input": time_acc, "output": out, "interpolation": "LINEAR"}));
             channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": r, "path": "weights"}}));
         }
@@ -212,6 +154,86 @@ pub fn glb_bytes(runs: &[(&str, &Trajectory)], frames: &[usize], fps: f64) -> Re
     }
     let json_text = serde_json::to_vec(&doc).map_err(|e| Error::Export(format!("glTF JSON: {e}")))?;
     Ok(assemble_glb(&json_text, &b.bin))
+}
+
+/// Checks the runs, the frames to export (at least one, increasing, within the longest run)
+/// and the frame rate.
+fn check_export(runs: &[(&str, &Trajectory)], frames: &[usize], fps: f64) -> Result<()> {
+    check_runs(runs)?;
+    if frames.is_empty() {
+        return Err(Error::invalid("frames", "[]", "need at least one frame to export"));
+    }
+    if !(fps.is_finite() && fps > 0.0) {
+        return Err(Error::invalid("fps", fps, "must be a positive number"));
+    }
+    if let Some(w) = frames.windows(2).find(|w| w[1] <= w[0]) {
+        return Err(Error::invalid("frames", format!("{} then {}", w[0], w[1]), "must increase"));
+    }
+    let longest = runs.iter().map(|(_, t)| t.frames()).max().unwrap_or(0);
+    if let Some(&f) = frames.iter().find(|&&f| f >= longest) {
+        return Err(Error::invalid("frames", f, format!("the longest run has {longest} frames")));
+    }
+    Ok(())
+}
+
+/// The mesh of one run: its first exported frame as the base mesh (positions; normals and UVs
+/// for a grid), each later frame as a morph target of position (and normal) differences.
+fn run_mesh(b: &mut Builder, label: &str, run: &Trajectory, frames: &[usize]) -> serde_json::Value {
+    let n_targets = frames.len() - 1;
+    let frame = |f: usize| run.frame(f.min(run.frames() - 1));
+    let topo = &run.topology;
+    let base = frame(frames[0]);
+    let is_grid = matches!(topo, Topology::Grid { .. });
+    let base_pos = vec3s(base.iter().copied());
+    let pos_acc = b.floats(&base_pos, "VEC3", Some(ARRAY_BUFFER), true);
+    let mut attributes = json!({"POSITION": pos_acc});
+    let base_n = vertex_normals(base, topo);
+    if is_grid {
+        attributes["NORMAL"] = json!(b.floats(&vec3s(base_n.iter().copied()), "VEC3", Some(ARRAY_BUFFER), false));
+        let uv: Vec<f32> = uvs(topo, base.len()).iter().flat_map(|[u, v]| [*u as f32, *v as f32]).collect();
+        attributes["TEXCOORD_0"] = json!(b.floats(&uv, "VEC2", Some(ARRAY_BUFFER), false));
+    }
+    let (mode, index_data): (u32, Vec<u32>) = match *topo {
+        Topology::Grid { .. } => (4, triangles(topo).into_iter().flatten().collect()),
+        Topology::Line { .. } => (1, super::mesh::segments(topo).into_iter().flatten().collect()),
+        Topology::Points => (0, Vec::new()),
+    };
+    let mut targets = Vec::with_capacity(n_targets);
+    let mut names = Vec::with_capacity(n_targets);
+    for (k, &f) in frames.iter().enumerate().skip(1) {
+        let s = frame(f);
+        let d = vec3s(s.iter().zip(base).map(|(p, p0)| *p - *p0));
+        let mut t = json!({"POSITION": b.floats(&d, "VEC3", Some(ARRAY_BUFFER), true)});
+        if is_grid {
+            let n = vertex_normals(s, topo);
+            let dn = vec3s(n.iter().zip(&base_n).map(|(a, a0)| *a - *a0));
+            t["NORMAL"] = json!(b.floats(&dn, "VEC3", Some(ARRAY_BUFFER), false));
+        }
+        targets.push(t);
+        names.push(format!("frame_{k:04}"));
+    }
+    let mut prim = json!({"attributes": attributes, "mode": mode, "material": 0});
+    if !index_data.is_empty() {
+        prim["indices"] = json!(b.indices(&index_data));
+    }
+    let mut mesh = json!({"name": label, "primitives": [prim]});
+    if n_targets > 0 {
+        mesh["primitives"][0]["targets"] = json!(targets);
+        mesh["weights"] = json!(vec![0.0f32; n_targets]);
+        mesh["extras"] = json!({"targetNames": names});
+    }
+    mesh
+}
+
+/// The morph weights of the animation's sampler: weight k−1 rises to 1 at time k, a one-hot
+/// row per keyframe (row 0 all zero).
+fn keyframe_weights(b: &mut Builder, keyframes: usize) -> usize {
+    let n_targets = keyframes - 1;
+    let mut w = vec![0.0f32; keyframes * n_targets];
+    for k in 1..keyframes {
+        w[k * n_targets + (k - 1)] = 1.0;
+    }
+    b.floats(&w, "SCALAR", None, false)
 }
 
 /// Packs a JSON chunk (padded with spaces) and a BIN chunk (padded with zeros) into a GLB

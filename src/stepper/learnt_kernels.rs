@@ -729,7 +729,6 @@ pub const SUPERPOSED_PER_SPRING_MAX_SPRINGS: usize = 1 << 23;
 /// [`super::Strategy::Auto`].
 pub const AVERAGED_PER_SPRING_MAX_SPRINGS: usize = 1 << 19;
 
-
 #[cfg(test)]
 mod model_kernel_tests {
     use super::*;
