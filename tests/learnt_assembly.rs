@@ -1,4 +1,4 @@
-//! The learnt-spring steppers (issue 4): exactness of the superposed assembly, the paper's
+//! The learnt-spring steppers: exactness of the superposed assembly, the paper's
 //! averaged assembly's stiffness excess and softening, invariances, and Δt checks.
 
 use glam::{DMat3, DVec3};

@@ -1,5 +1,5 @@
 //! The fast learnt-spring steppers against their simple per-particle references, and against
-//! themselves on 1, 2 and 4 threads (issue 7).
+//! themselves on 1, 2 and 4 threads.
 //!
 //! Both claims are bit-identity: the fast kernels evaluate the simple path's formulas with the
 //! same operations in the same order (one evaluation per spring is exact, see

@@ -1,5 +1,4 @@
-//! `regcloth reproduce` on the small configuration: files and columns, and the paper's effects
-//! (issue 5).
+//! `regcloth reproduce` on the small configuration: files and columns, and the paper's effects.
 
 use regcloth::experiments::reproduce::{self, Part, ReproduceConfig};
 use std::collections::HashMap;

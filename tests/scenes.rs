@@ -235,7 +235,7 @@ fn pin_errors_name_field_and_value() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Rejected input (issue point 8): each names the field and the value
+// Rejected input: each names the field and the value
 // ---------------------------------------------------------------------------------------------
 
 #[test]
