@@ -1,5 +1,6 @@
 //! The stepper registry from the command line: every integrator and assembly it lists is
 //! accepted by the flags that choose it, runs a small cloth, and is listed in `--help`.
+#![cfg(feature = "cli")]
 
 use regcloth::stepper::{Assembly, Integrator, STEPPERS};
 use std::process::Command;

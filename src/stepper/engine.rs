@@ -20,7 +20,8 @@
 //! where not), and runs a frame's steps ([`Stepper::steps_within`]) on the stencil's threads
 //! for all of them. The method owns its terms and its update, and its scratch buffers
 //! ([`StepMethod::Scratch`]). `FastStepper<K>` is generic over the method, so every call into
-//! it is monomorphised: no dynamic dispatch runs in a step.
+//! it is monomorphised: no dynamic dispatch runs in a step (a learnt model behind a `dyn`
+//! pointer, which the registry builds only for a model that is not affine, is called through it).
 //!
 //! `SemiImplicitEuler`, `LearntAveraged<M>` and `LearntSuperposed<M>` are this engine over
 //! their methods. Every strategy gives the bits of the method's simple stepper, on any number

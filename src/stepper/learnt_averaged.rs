@@ -42,8 +42,9 @@
 //! once, with the predictions of both of its ends, into a per-spring buffer that each particle
 //! gathers in adjacency order ([`Strategy::PerSpring`]), or, for scenes whose buffer leaves the
 //! cache, each particle evaluates its own springs ([`Strategy::PerParticle`]); stage 3 is
-//! fused into the gather. A [`crate::spring_model::LinearSpring`] runs AVX2 kernels. All give the
-//! simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
+//! fused into the gather. An affine model ([`crate::spring_model::SpringModel::affine`]) runs
+//! AVX2 kernels. All give the simple path's bits, on any number of threads (see
+//! `learnt_kernels.rs`).
 
 use super::engine::{FastStepper, StepMethod, Strategy};
 use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};

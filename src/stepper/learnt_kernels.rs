@@ -132,14 +132,11 @@ impl<M: ?Sized> Clone for ModelKernel<'_, M> {
 impl<M: ?Sized> Copy for ModelKernel<'_, M> {}
 
 impl<'m, M: SpringModel + ?Sized> ModelKernel<'m, M> {
-    /// The kernel of `model` on `isa` (the AVX2 forms need [`Isa::Avx2`] and an affine model).
+    /// The kernel of `model` on `isa` (the AVX2 forms need AVX2 and an affine model).
     #[must_use]
     #[inline]
     pub fn new(isa: Isa, model: &'m M) -> Self {
-        let linear = match isa {
-            Isa::Avx2 if cfg!(target_arch = "x86_64") => model.affine(),
-            _ => None,
-        };
+        let linear = if isa.has_avx2() && cfg!(target_arch = "x86_64") { model.affine() } else { None };
         ModelKernel { model, train_dt: model.frame().dt, linear }
     }
 

@@ -39,11 +39,11 @@
 //! stepper every command uses, the engine of [`super::engine`] over [`SuperposedMethod`]. On a grid cloth it runs as the row stencil of
 //! [`super::grid_stencil`] ([`Strategy::Stencil`], which [`Strategy::Auto`] takes wherever it
 //! applies; AVX-512F where the CPU has it). On other systems each spring is evaluated once
-//! into a per-spring buffer and
-//! each particle gathers `±` its terms in adjacency order ([`Strategy::PerSpring`]), or, for
-//! scenes whose buffer leaves the cache, each particle evaluates its own springs
-//! ([`Strategy::PerParticle`]); a [`crate::spring_model::LinearSpring`] runs AVX2 kernels. All
-//! give the simple path's bits, on any number of threads (see [`super::learnt_kernels`]).
+//! into a per-spring buffer and each particle gathers `±` its terms in adjacency order
+//! ([`Strategy::PerSpring`]), or, for scenes whose buffer leaves the cache, each particle
+//! evaluates its own springs ([`Strategy::PerParticle`]); an affine model
+//! ([`crate::spring_model::SpringModel::affine`]) runs AVX2 kernels. All give the simple path's
+//! bits, on any number of threads (see `learnt_kernels.rs`).
 
 use super::engine::{FastStepper, StepMethod, Strategy};
 use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};

@@ -90,7 +90,8 @@ impl std::fmt::Debug for Build {
 pub struct StepperInfo {
     /// The stepper's stable name in tables, benchmarks and JSON. For integrators and
     /// assemblies it is [`Stepper::name`] of what [`StepperInfo::build`] gives; a variant
-    /// builds the stepper it varies, which keeps that stepper's name.
+    /// builds another stepper's type, which reports its own name (`msm-per-spring` builds a
+    /// `msm-semi-implicit`).
     pub name: &'static str,
     /// How the command line chooses it.
     pub choice: Choice,
@@ -331,12 +332,6 @@ impl Assembly {
     pub fn stepper_shared(self, model: SharedModel) -> Box<dyn Stepper> {
         self.0.build.learnt(self.0.name, model).expect("an assembly's entry is learnt")
     }
-}
-
-/// The `--help` text of a selector flag: each accepted name with its description.
-#[must_use]
-pub fn help_of(choices: impl Iterator<Item = (&'static str, &'static StepperInfo)>) -> String {
-    choices.map(|(name, info)| format!("{name}: {}", info.description)).collect::<Vec<_>>().join("; ")
 }
 
 #[cfg(test)]
