@@ -63,6 +63,8 @@ pub struct Args {
     /// `block_stage_ms_per_step` in --json)
     #[arg(long)]
     stages: bool,
+    #[command(flatten)]
+    isa: crate::cli::isa_arg::IsaArg,
 }
 
 /// Buffers of `--bandwidth`'s cache measurement, KiB: inside the L1 cache, and the sizes of the
@@ -92,6 +94,7 @@ fn parse_threads(list: &[String]) -> anyhow::Result<Vec<usize>> {
 
 /// Runs `regcloth bench`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.isa.apply()?;
     let mut timing = if args.quick { Timing::quick() } else { Timing::default() };
     if let Some(s) = args.samples {
         timing.samples = s;

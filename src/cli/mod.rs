@@ -19,6 +19,7 @@ pub mod export_args;
 mod fit;
 mod generate;
 mod interrupt;
+mod isa_arg;
 mod measure;
 mod progress;
 mod render;

@@ -44,6 +44,8 @@ pub struct Args {
     export: crate::cli::export_args::ExportArgs,
     #[command(flatten)]
     pub threads: crate::cli::threads_arg::ThreadsArg,
+    #[command(flatten)]
+    isa: crate::cli::isa_arg::IsaArg,
 }
 
 impl Args {
@@ -76,6 +78,7 @@ impl Args {
 
 /// Runs `regcloth simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    args.isa.apply()?;
     let (spec, system) = args.scene.load()?;
     let guard = args.guard()?;
     let frames = frames_of(&args, &spec)?;

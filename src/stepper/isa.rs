@@ -2,8 +2,12 @@
 //!
 //! Every kernel with a vector form checks the CPU here, not with `is_x86_feature_detected!` at
 //! its own site: [`Isa`] is the widest set a stepper lets its kernels use, and [`has_avx2`],
-//! [`has_avx512f`] and [`has_prefetchw`] are what the CPU has. The first call reads CPUID; the
-//! answers are cached, so a check in a row loop costs one load.
+//! [`has_avx512f`] and [`has_prefetchw`] are what the kernels may use. The first call reads
+//! CPUID; the answers are cached, so a check in a row loop costs one load.
+//!
+//! [`limit`] caps, for the whole process, the sets the kernels may use below what the CPU has
+//! (`--isa plain|avx2|avx512` on the command line), so that one machine can run and time every
+//! path. Steppers read the level when they are prepared: set it before.
 //!
 //! Every form of every kernel gives the same bits: the choice changes only the speed.
 
@@ -79,10 +83,12 @@ const AVX2: u8 = 1 << 1;
 const AVX512F: u8 = 1 << 2;
 const PREFETCHW: u8 = 1 << 3;
 
-/// The CPU's features, read on the first call.
+/// The features the kernels may use: the CPU's, less what [`limit`] took away.
+static CACHE: AtomicU8 = AtomicU8::new(0);
+
+/// The features the kernels may use, read from the CPU on the first call.
 #[inline]
 fn features() -> u8 {
-    static CACHE: AtomicU8 = AtomicU8::new(0);
     match CACHE.load(Relaxed) {
         0 => {
             let found = read_features();
@@ -91,6 +97,54 @@ fn features() -> u8 {
         }
         known => known,
     }
+}
+
+/// The levels as the command line's `--isa` names them, in [`Isa`]'s order.
+pub const FLAG_NAMES: [&str; 3] = ["plain", "avx2", "avx512"];
+
+/// The widest set this CPU has, whatever [`limit`] allows.
+#[must_use]
+pub fn cpu_widest() -> Isa {
+    level_of(read_features())
+}
+
+fn level_of(features: u8) -> Isa {
+    if features & AVX512F != 0 {
+        Isa::Avx512
+    } else if features & AVX2 != 0 {
+        Isa::Avx2
+    } else {
+        Isa::Plain
+    }
+}
+
+/// Lets the kernels of this process use the sets up to `isa` from now on (`None`: all that the
+/// CPU has), and returns the level now in force. Steppers read it when they are prepared.
+///
+/// # Errors
+///
+/// [`crate::Error::Invalid`] naming `isa` where the CPU lacks the set asked for.
+pub fn limit(isa: Option<Isa>) -> crate::Result<Isa> {
+    let cpu = read_features();
+    let widest = level_of(cpu);
+    let cap = isa.unwrap_or(widest);
+    if cap > widest {
+        let names = &FLAG_NAMES[..=widest as usize];
+        return Err(crate::Error::invalid(
+            "isa",
+            FLAG_NAMES[cap as usize],
+            format!("this CPU has {} at most (accepted here: auto, {})", FLAG_NAMES[widest as usize], names.join(", ")),
+        ));
+    }
+    let mut allowed = cpu;
+    if cap < Isa::Avx512 {
+        allowed &= !AVX512F;
+    }
+    if cap < Isa::Avx2 {
+        allowed &= !AVX2;
+    }
+    CACHE.store(allowed, Relaxed);
+    Ok(cap)
 }
 
 #[cold]
@@ -123,14 +177,15 @@ fn cpuid_prefetchw() -> bool {
     __cpuid(0x8000_0000).eax >= 0x8000_0001 && __cpuid(0x8000_0001).ecx & (1 << 8) != 0
 }
 
-/// Whether the CPU has AVX2.
+/// Whether the kernels may use AVX2: the CPU has it and [`limit`] allows it.
 #[inline]
 #[must_use]
 pub fn has_avx2() -> bool {
     features() & AVX2 != 0
 }
 
-/// Whether the CPU has AVX-512F (and AVX2, which every such CPU has).
+/// Whether the kernels may use AVX-512F (and AVX2, which every such CPU has): the CPU has it
+/// and [`limit`] allows it.
 #[inline]
 #[must_use]
 pub fn has_avx512f() -> bool {
