@@ -17,13 +17,17 @@
 //! ([`Strategy::Stencil`]) runs in timed stages; their other strategies report their strategy
 //! and no stages.
 //!
+//! An implicit stepper ([`ImplicitEuler`](super::ImplicitEuler)) also reports its linear
+//! solves, [`Profiled::solve_report`], so that a command can warn when one missed its
+//! tolerance.
+//!
 //! [`StageTimes`] (defined by the grid stencil, which measures it) is the one type of a
 //! step's stage times: the stencil reports seconds, summed over the steps since timing was
 //! turned on; [`StageTimes::per_step_ms`] scales it to milliseconds per step, the unit in
 //! which `regcloth bench` prints and serialises it.
 
 pub use super::grid_stencil::StageTimes;
-use super::Strategy;
+use super::{SolveReport, Strategy};
 
 /// How a stepper ran its steps: filled by [`Profiled::diagnostics`] when asked.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -49,6 +53,13 @@ pub trait Profiled {
     /// The strategy and, where timing is on, the stage times so far. Allocates (the blocks);
     /// call it between steps, not in them.
     fn diagnostics(&self) -> StepDiagnostics;
+
+    /// How the linear solves of an implicit stepper went since `prepare` (iterations, the worst
+    /// relative residual, the solves that missed their tolerance); `None` (the default) for a
+    /// stepper that solves nothing.
+    fn solve_report(&self) -> Option<SolveReport> {
+        None
+    }
 }
 
 impl StageTimes {

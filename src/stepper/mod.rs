@@ -8,6 +8,7 @@
 //! |---|---|---|
 //! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference), parallel; [`SimpleSemiImplicitEuler`] is its plain serial twin |
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
+//! | [`ImplicitEuler`] | `implicit_euler.rs` | backward Euler after Baraff & Witkin: `(M − Δt ∂f/∂v − Δt² ∂f/∂x) Δv = Δt (f + Δt ∂f/∂x v)` by matrix-free PCG |
 //! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
 //!
@@ -26,6 +27,7 @@ pub mod diagnostics;
 mod engine;
 mod explicit_euler;
 pub mod grid_stencil;
+mod implicit_euler;
 pub mod isa;
 pub(crate) mod kernels;
 mod learnt_averaged;
@@ -39,6 +41,7 @@ mod state_bounds;
 pub use diagnostics::{Profiled, StageTimes, StepDiagnostics};
 pub use engine::{FastStepper, StepMethod, Strategy};
 pub use explicit_euler::ExplicitEuler;
+pub use implicit_euler::{spring_jacobian, ImplicitEuler, ImplicitSettings, SolveReport, SpringJacobian};
 // The stencil's AVX-512F kernels, at the paths the methods' files use.
 pub use grid_stencil::StencilTuning;
 #[cfg(target_arch = "x86_64")]

@@ -24,7 +24,8 @@
 //! ```
 
 use super::{
-    ExplicitEuler, LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy,
+    ExplicitEuler, ImplicitEuler, LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler,
+    Stepper, Strategy,
 };
 use crate::error::{Error, Result};
 use crate::spring_model::{LinearSpring, SpringModel};
@@ -144,7 +145,7 @@ impl serde::Serialize for StepperInfo {
 }
 
 /// Every stepper, in table order: the integrators, the learnt assemblies, then the variants.
-pub static STEPPERS: [StepperInfo; 7] = [
+pub static STEPPERS: [StepperInfo; 8] = [
     StepperInfo {
         name: "msm-semi-implicit",
         choice: Choice::Integrator("semi-implicit-euler"),
@@ -156,6 +157,12 @@ pub static STEPPERS: [StepperInfo; 7] = [
         choice: Choice::Integrator("explicit-euler"),
         description: "explicit (forward) Euler, for comparison: unstable for an undamped spring",
         build: Build::Physics(|| Box::new(ExplicitEuler::default())),
+    },
+    StepperInfo {
+        name: "msm-implicit",
+        choice: Choice::Integrator("implicit-euler"),
+        description: "backward (implicit) Euler after Baraff & Witkin: one linear solve a step, stable at large steps",
+        build: Build::Physics(|| Box::new(ImplicitEuler::default())),
     },
     StepperInfo {
         name: "learnt-averaged",
@@ -301,6 +308,8 @@ impl Integrator {
     pub const SEMI_IMPLICIT_EULER: Integrator = Integrator(&STEPPERS[0]);
     /// Explicit (forward) Euler.
     pub const EXPLICIT_EULER: Integrator = Integrator(&STEPPERS[1]);
+    /// Backward (implicit) Euler after Baraff & Witkin.
+    pub const IMPLICIT_EULER: Integrator = Integrator(&STEPPERS[2]);
 
     /// The stepper of this integrator.
     #[must_use]
@@ -314,9 +323,9 @@ impl Integrator {
 
 impl Assembly {
     /// The paper's: predictions with the particle's own velocity, averaged over its springs.
-    pub const AVERAGED: Assembly = Assembly(&STEPPERS[2]);
+    pub const AVERAGED: Assembly = Assembly(&STEPPERS[3]);
     /// The exact one: spring terms with relative velocities, summed like forces.
-    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[3]);
+    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[4]);
 
     /// The stepper of this assembly for `model`.
     ///
@@ -356,6 +365,7 @@ mod tests {
     fn the_named_constants_are_the_entries_they_say() {
         assert_eq!(Integrator::SEMI_IMPLICIT_EULER.name(), "semi-implicit-euler");
         assert_eq!(Integrator::EXPLICIT_EULER.name(), "explicit-euler");
+        assert_eq!(Integrator::IMPLICIT_EULER.name(), "implicit-euler");
         assert_eq!(Assembly::AVERAGED.name(), "averaged");
         assert_eq!(Assembly::SUPERPOSED.name(), "superposed");
     }
@@ -385,7 +395,7 @@ mod tests {
             stepper.steps(&mut s, spec.dt, 20);
             let moved = s.particles.position.iter().zip(&system.particles.position).any(|(a, b)| a != b);
             assert!(moved, "{}: nothing moved", info.name);
-            if info.name != "msm-explicit" && info.name != "learnt-averaged" {
+            if !["msm-explicit", "msm-implicit", "learnt-averaged"].contains(&info.name) {
                 // Every other stepper is the reference step, to round-off.
                 for (a, b) in s.particles.position.iter().zip(&reference.particles.position) {
                     assert!((*a - *b).length() < 1e-9, "{}: {a} against the reference {b}", info.name);
