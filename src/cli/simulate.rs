@@ -6,7 +6,7 @@
 
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
-use crate::cli::stepper_args::StepperArgs;
+use crate::cli::stepper_args::{ReportingStepper, SolverArgs, StepperArgs};
 use regcloth::trajectory::{write_csv_frame, write_csv_header};
 use regcloth::{DivergenceGuard, Simulation};
 use std::path::PathBuf;
@@ -28,6 +28,8 @@ pub struct Args {
     duration: Option<f64>,
     #[command(flatten)]
     stepper: StepperArgs,
+    #[command(flatten)]
+    solver: SolverArgs,
     /// Write the trajectory as CSV (`frame,particle,x,y,z`, frame 0 the initial state).
     #[arg(long, value_name = "FILE.csv")]
     out: Option<PathBuf>,
@@ -84,8 +86,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(path) = &args.out {
         anyhow::Context::context(regcloth::io::output_target(path), "--out")?;
     }
-    let stepper = args.stepper.stepper(&system, spec.dt)?;
-    let mut sim = Simulation::new(system, stepper, spec.dt)?;
+    let (stepper, solves) = ReportingStepper::new(args.solver.stepper(&args.stepper, &system, spec.dt)?);
+    let mut sim = Simulation::new(system, Box::new(stepper), spec.dt)?;
     sim.guard = guard;
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
@@ -122,6 +124,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(trajectory) = &recorded {
         args.export.write(&[(spec.name.as_str(), trajectory)])?;
     }
+    let report = *solves.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    check_solves(report, args.solver.strict)
+}
+
+/// Warns on stderr (or, with `--strict`, fails) when a linear solve missed its tolerance.
+fn check_solves(report: Option<regcloth::stepper::SolveReport>, strict: bool) -> anyhow::Result<()> {
+    let Some(r) = report.filter(|r| !r.converged()) else {
+        return Ok(());
+    };
+    let what = format!(
+        "{} of {} linear solves stopped above their tolerance (worst relative residual {:.3e}, \
+         at most {} iterations in a solve; raise --cg-max-iterations or --cg-tolerance)",
+        r.unconverged, r.solves, r.worst_relative_residual, r.max_iterations
+    );
+    anyhow::ensure!(!strict, "--strict: {what}");
+    eprintln!("warning: {what}");
     Ok(())
 }
 

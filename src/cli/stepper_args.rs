@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::builder::TypedValueParser;
 use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame, TrainingInfo};
-use regcloth::stepper::{Assembly, Integrator, Stepper};
+use regcloth::stepper::{Assembly, ImplicitSettings, Integrator, SolveReport, Stepper};
 use regcloth::System;
 use std::path::PathBuf;
 
@@ -96,5 +96,123 @@ impl StepperArgs {
             Some(spec) => Ok(self.assembly.stepper(load_model(spec, system, dt)?)),
             None => Ok(self.integrator.stepper()),
         }
+    }
+}
+
+/// The linear solver of an implicit integrator (`--integrator implicit-euler`): each flag
+/// overrides one field of [`ImplicitSettings`], whose defaults apply otherwise.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SolverArgs {
+    /// Newton iterations per step of an implicit integrator (default 1: the linearly implicit
+    /// step of Baraff & Witkin).
+    #[arg(long, value_name = "N")]
+    pub newton_iterations: Option<usize>,
+    /// Relative residual at which the implicit integrator's conjugate gradients stop
+    /// (default 1e-8).
+    #[arg(long, value_name = "REL", allow_hyphen_values = true)]
+    pub cg_tolerance: Option<f64>,
+    /// Most conjugate-gradient iterations per solve of an implicit integrator (default 1000).
+    #[arg(long, value_name = "N")]
+    pub cg_max_iterations: Option<usize>,
+    /// Fail (after the run) when a linear solve of an implicit integrator missed its
+    /// tolerance, instead of warning.
+    #[arg(long)]
+    pub strict: bool,
+}
+
+impl SolverArgs {
+    /// Whether any solver setting was given.
+    fn any(&self) -> bool {
+        self.newton_iterations.is_some() || self.cg_tolerance.is_some() || self.cg_max_iterations.is_some()
+    }
+
+    /// The settings with the flags applied, checked (the error names the flag).
+    fn settings(&self) -> anyhow::Result<ImplicitSettings> {
+        let mut s = ImplicitSettings::default();
+        s.newton_iterations = self.newton_iterations.unwrap_or(s.newton_iterations);
+        s.cg_tolerance = self.cg_tolerance.unwrap_or(s.cg_tolerance);
+        s.cg_max_iterations = self.cg_max_iterations.unwrap_or(s.cg_max_iterations);
+        s.check().map_err(|e| match e {
+            regcloth::Error::InvalidParameter { field, value, reason } => {
+                regcloth::Error::InvalidParameter { field: format!("--{}", field.replace('_', "-")), value, reason }
+            }
+            e => e,
+        })?;
+        Ok(s)
+    }
+
+    /// The stepper of `args` with these solver settings: an implicit integrator takes them;
+    /// any other stepper refuses them, naming the flag.
+    pub fn stepper(&self, args: &StepperArgs, system: &System, dt: f64) -> anyhow::Result<Box<dyn Stepper>> {
+        let info = args.integrator.info();
+        if args.model.is_none() && info.takes_solver_settings() {
+            return Ok(info.build_with_settings(self.settings()?)?);
+        }
+        anyhow::ensure!(
+            !self.any(),
+            "--newton-iterations, --cg-tolerance and --cg-max-iterations apply to an implicit integrator \
+             (--integrator implicit-euler), not to {}",
+            args.model.as_ref().map_or(info.name, |_| args.assembly.info().name)
+        );
+        args.stepper(system, dt)
+    }
+}
+
+/// A stepper that forwards every call to its inner stepper and keeps a copy of the inner
+/// stepper's [`SolveReport`] after each batch of steps, where the caller can read it once the
+/// stepper is owned by a [`regcloth::Simulation`].
+pub struct ReportingStepper {
+    inner: Box<dyn Stepper>,
+    report: std::sync::Arc<std::sync::Mutex<Option<SolveReport>>>,
+}
+
+impl ReportingStepper {
+    /// `inner`, and the cell its report is copied into.
+    pub fn new(inner: Box<dyn Stepper>) -> (Self, std::sync::Arc<std::sync::Mutex<Option<SolveReport>>>) {
+        let report = std::sync::Arc::new(std::sync::Mutex::new(None));
+        (ReportingStepper { inner, report: report.clone() }, report)
+    }
+
+    fn keep_report(&mut self) {
+        let report = self.inner.as_profiled().and_then(|p| p.solve_report());
+        *self.report.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = report;
+    }
+}
+
+impl Stepper for ReportingStepper {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn prepare(&mut self, system: &System, dt: f64) -> regcloth::Result<()> {
+        let r = self.inner.prepare(system, dt);
+        self.keep_report();
+        r
+    }
+
+    fn step(&mut self, system: &mut System, dt: f64) {
+        self.inner.step(system, dt);
+        self.keep_report();
+    }
+
+    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
+        self.inner.steps(system, dt, n);
+        self.keep_report();
+    }
+
+    fn steps_within(
+        &mut self,
+        system: &mut System,
+        dt: f64,
+        n: usize,
+        bounds: Option<&regcloth::stepper::StateBounds>,
+    ) -> Option<usize> {
+        let r = self.inner.steps_within(system, dt, n, bounds);
+        self.keep_report();
+        r
+    }
+
+    fn as_profiled(&mut self) -> Option<&mut dyn regcloth::stepper::Profiled> {
+        self.inner.as_profiled()
     }
 }

@@ -6,6 +6,7 @@
 //! | `rope-2`, `rope-5`, `rope-10` | the paper's ropes (Table 2), node 0 pinned |
 //! | `paper-cloth-5`, `paper-cloth-25` | the paper's hanging cloths, 8-neighbour springs, top row pinned |
 //! | `warp-cloth-32`, `-64`, `-128` | NVIDIA Warp's `benchmark_cloth.py` cloth |
+//! | `stiff-cloth-64`, `-128` | Warp's cloth with every spring at k = 1e5, one step per frame at 60 fps: for implicit steppers |
 //! | `cloth-WxH` | a general cloth: structural + shear + bend, Warp's parameters, e.g. `cloth-256x256` |
 //!
 //! The paper gives no masses, lengths or time step; the paper scenes use m = 1 and unit rest
@@ -21,7 +22,8 @@ pub const PAPER_STIFFNESS: f64 = 100.0;
 /// Default spring damping of the paper scenes, N·s/m.
 pub const PAPER_DAMPING: f64 = 1.0;
 
-/// Names of the fixed built-in scenes, in listing order.
+/// Names of the fixed built-in scenes, in listing order. The stiff cloths, meant for implicit
+/// steppers only (the reference diverges on them), are accepted by [`get`] but not listed.
 pub const NAMES: [&str; 9] = [
     "spring1d",
     "rope-2",
@@ -131,6 +133,24 @@ pub fn warp_cloth(dim: usize) -> SceneSpec {
     warp_style_cloth(&name, &desc, dim, dim)
 }
 
+/// Warp's cloth of `dim × dim` particles with every spring at k = 1e5 N/m (c = 10 N·s/m), one
+/// step per frame at 60 frames/s, 60 frames: a step far beyond explicit stability
+/// (`Δt √(k/m) ≈ 17`), for implicit steppers (`--integrator implicit-euler`).
+#[must_use]
+pub fn stiff_cloth(dim: usize) -> SceneSpec {
+    let name = format!("stiff-cloth-{dim}");
+    let desc =
+        format!("Warp's {dim}x{dim} cloth with k = 1e5 on every spring, one 1/60 s step per frame: for implicit-euler");
+    let mut s = warp_style_cloth(&name, &desc, dim, dim);
+    s.dt = 1.0 / 60.0;
+    s.substeps = 1;
+    if let Some(cloth) = s.cloth.as_mut() {
+        cloth.stiffness = 1e5;
+        cloth.damping = 10.0;
+    }
+    s
+}
+
 /// The built-in scene called `name`, if any. Accepts the fixed names and `cloth-WxH`.
 #[must_use]
 pub fn get(name: &str) -> Option<SceneSpec> {
@@ -144,6 +164,8 @@ pub fn get(name: &str) -> Option<SceneSpec> {
         "warp-cloth-32" => Some(warp_cloth(32)),
         "warp-cloth-64" => Some(warp_cloth(64)),
         "warp-cloth-128" => Some(warp_cloth(128)),
+        "stiff-cloth-64" => Some(stiff_cloth(64)),
+        "stiff-cloth-128" => Some(stiff_cloth(128)),
         _ => {
             let dims = name.strip_prefix("cloth-")?;
             let (w, h) = dims.split_once('x')?;

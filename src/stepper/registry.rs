@@ -24,8 +24,8 @@
 //! ```
 
 use super::{
-    ExplicitEuler, ImplicitEuler, LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler,
-    Stepper, Strategy,
+    ExplicitEuler, ImplicitEuler, ImplicitSettings, LearntAveraged, LearntSuperposed, SemiImplicitEuler,
+    SimpleSemiImplicitEuler, Stepper, Strategy,
 };
 use crate::error::{Error, Result};
 use crate::spring_model::{LinearSpring, SpringModel};
@@ -50,6 +50,9 @@ pub enum Choice {
 pub enum Build {
     /// A physics-based stepper: needs nothing.
     Physics(fn() -> Box<dyn Stepper>),
+    /// A physics-based stepper with a linear solve: built from its [`ImplicitSettings`]
+    /// ([`StepperInfo::build_with_settings`]), the defaults when built like the others.
+    Implicit(fn(ImplicitSettings) -> Box<dyn Stepper>),
     /// A learnt stepper: needs a learnt spring model. An affine model
     /// ([`SpringModel::affine`]) is built by `linear`, a stepper compiled for
     /// [`LinearSpring`] (the same bits, and no virtual call per spring in any kernel); any other
@@ -70,7 +73,7 @@ impl Build {
                 Some(affine) => linear(affine),
                 None => any(model),
             }),
-            Build::Physics(_) => {
+            Build::Physics(_) | Build::Implicit(_) => {
                 Err(Error::invalid("stepper", name, "is a physics-based stepper and takes no learnt model"))
             }
         }
@@ -81,6 +84,7 @@ impl std::fmt::Debug for Build {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Build::Physics(_) => "Physics",
+            Build::Implicit(_) => "Implicit",
             Build::Learnt { .. } => "Learnt",
         })
     }
@@ -112,8 +116,24 @@ impl StepperInfo {
     pub fn build(&self, model: Option<SharedModel>) -> Result<Box<dyn Stepper>> {
         match (self.build, model) {
             (Build::Physics(make), None) => Ok(make()),
+            (Build::Implicit(make), None) => Ok(make(ImplicitSettings::default())),
             (build, Some(model)) => build.learnt(self.name, model),
             (Build::Learnt { .. }, None) => Err(Error::invalid("stepper", self.name, "needs a learnt model")),
+        }
+    }
+
+    /// Whether this stepper solves a linear system, and so takes [`ImplicitSettings`].
+    #[must_use]
+    pub fn takes_solver_settings(&self) -> bool {
+        matches!(self.build, Build::Implicit(_))
+    }
+
+    /// Builds an implicit stepper with `settings` (checked by its `prepare`); refused by the
+    /// others.
+    pub fn build_with_settings(&self, settings: ImplicitSettings) -> Result<Box<dyn Stepper>> {
+        match self.build {
+            Build::Implicit(make) => Ok(make(settings)),
+            _ => Err(Error::invalid("stepper", self.name, "solves no linear system and takes no solver settings")),
         }
     }
 }
@@ -162,7 +182,7 @@ pub static STEPPERS: [StepperInfo; 8] = [
         name: "msm-implicit",
         choice: Choice::Integrator("implicit-euler"),
         description: "backward (implicit) Euler after Baraff & Witkin: one linear solve a step, stable at large steps",
-        build: Build::Physics(|| Box::new(ImplicitEuler::default())),
+        build: Build::Implicit(|settings| Box::new(ImplicitEuler::new(settings))),
     },
     StepperInfo {
         name: "learnt-averaged",
@@ -316,6 +336,7 @@ impl Integrator {
     pub fn stepper(self) -> Box<dyn Stepper> {
         match self.0.build {
             Build::Physics(make) => make(),
+            Build::Implicit(make) => make(ImplicitSettings::default()),
             Build::Learnt { .. } => unreachable!("an integrator's entry is physics-based"),
         }
     }
