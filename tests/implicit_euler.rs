@@ -269,3 +269,29 @@ fn a_capped_solve_is_reported_as_not_converged() {
     fine.prepare(&sys, 0.01).unwrap();
     assert_eq!(fine.as_profiled().unwrap().solve_report().unwrap().solves, 0);
 }
+
+/// Figures of the stiff cloth (64², k = 1e5, Δt = 1/60 s, 60 steps) on 2 threads: CG
+/// iterations and milliseconds per step. `cargo test --release --test implicit_euler --
+/// --ignored --nocapture stiff_cloth_figures`.
+#[test]
+#[ignore = "a measurement, not a check"]
+fn stiff_cloth_figures() {
+    let spec = scene::load("stiff-cloth-64").unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    for newton in [1, 3] {
+        let mut sys = spec.build().unwrap();
+        let t = std::time::Instant::now();
+        let stepper = pool.install(|| run(&mut sys, settings(newton, 1e-8, 1000), spec.dt, 60));
+        let ms = t.elapsed().as_secs_f64() * 1e3 / 60.0;
+        let r = stepper.report();
+        eprintln!(
+            "stiff-cloth-64, {newton} Newton: {ms:.2} ms/step, {:.1} CG iterations/solve (max {}), {} solves, \
+             worst residual {:.2e}, unconverged {}",
+            r.mean_iterations(),
+            r.max_iterations,
+            r.solves,
+            r.worst_relative_residual,
+            r.unconverged
+        );
+    }
+}
