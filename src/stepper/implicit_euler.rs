@@ -197,6 +197,10 @@ struct SpringTerm {
     k_axial: f64,
     /// `k g`: the stiffness across, N/m.
     k_cross: f64,
+    /// `α = h c + h² k (1 − g)` of the block `B = α u uᵀ + β I`, kg.
+    alpha: f64,
+    /// `β = h² k g`, kg.
+    beta: f64,
 }
 
 /// Per-particle scratch of a step.
@@ -289,13 +293,13 @@ impl Stepper for ImplicitEuler {
             s.v0[p] = if ps.inv_mass[p] == 0.0 { DVec3::ZERO } else { ps.velocity[p] };
         }
         // Newton iteration 0, at the start of the step: Baraff and Witkin's system.
-        spring_pass(system, &mut s.springs);
+        spring_pass(system, h, &mut s.springs);
         linearised_rhs(system, h, &s.springs, &s.v0, &mut s.b);
         let b0 = norm(&s.b, &mut s.partials);
         let warm = std::mem::take(&mut s.warm);
         s.sol.copy_from_slice(&warm);
         s.warm = warm;
-        self.report.record(solve(system, h, settings, s));
+        self.report.record(solve(system, settings, s));
         s.dv.copy_from_slice(&s.sol);
         set_state(system, h, &s.x0, &s.v0, &s.dv);
         if settings.newton_iterations > 1 {
@@ -328,7 +332,7 @@ type Solved = (usize, f64, bool);
 
 /// Newton iterations 1.. (the state holds iterate 0's), with the line search.
 fn newton(system: &mut System, h: f64, settings: ImplicitSettings, s: &mut Scratch, b0: f64, report: &mut SolveReport) {
-    spring_pass(system, &mut s.springs);
+    spring_pass(system, h, &mut s.springs);
     let mut r_norm = residual(system, h, &s.springs, &s.dv, &mut s.res, &mut s.partials);
     for _ in 1..settings.newton_iterations {
         if r_norm <= settings.cg_tolerance * b0 || r_norm == 0.0 {
@@ -338,7 +342,7 @@ fn newton(system: &mut System, h: f64, settings: ImplicitSettings, s: &mut Scrat
             *b = -*r;
         }
         s.sol.fill(DVec3::ZERO);
-        report.record(solve(system, h, settings, s));
+        report.record(solve(system, settings, s));
         let mut alpha = 1.0;
         let mut accepted = false;
         for _ in 0..=LINE_SEARCH_HALVINGS {
@@ -346,7 +350,7 @@ fn newton(system: &mut System, h: f64, settings: ImplicitSettings, s: &mut Scrat
                 s.z[p] = s.dv[p] + alpha * s.sol[p];
             }
             set_state(system, h, &s.x0, &s.v0, &s.z);
-            spring_pass(system, &mut s.springs);
+            spring_pass(system, h, &mut s.springs);
             let trial = residual(system, h, &s.springs, &s.z, &mut s.res, &mut s.partials);
             if trial < r_norm {
                 r_norm = trial;
@@ -376,7 +380,7 @@ fn set_state(system: &mut System, h: f64, x0: &[DVec3], v0: &[DVec3], dv: &[DVec
 }
 
 /// Every spring's force, direction and stiffness split at the system's state.
-fn spring_pass(system: &System, out: &mut [SpringTerm]) {
+fn spring_pass(system: &System, h: f64, out: &mut [SpringTerm]) {
     let (ps, sp) = (&system.particles, &system.springs);
     let body = |first: usize, chunk: &mut [SpringTerm]| {
         for (k, t) in chunk.iter_mut().enumerate() {
@@ -389,7 +393,9 @@ fn spring_pass(system: &System, out: &mut [SpringTerm]) {
             let d = xi - xj;
             let len = d.length();
             let g = (1.0 - l / len).max(0.0);
-            *t = SpringTerm { force, u: d * (1.0 / len), k_axial: stiffness * (1.0 - g), k_cross: stiffness * g };
+            let (k_axial, k_cross) = (stiffness * (1.0 - g), stiffness * g);
+            let (alpha, beta) = (h * sp.damping[s] + h * h * k_axial, h * h * k_cross);
+            *t = SpringTerm { force, u: d * (1.0 / len), k_axial, k_cross, alpha, beta };
         }
     };
     if out.len() <= SPRING_CHUNK || rayon::current_num_threads() == 1 {
@@ -496,21 +502,8 @@ fn residual(
     sum[0].sqrt()
 }
 
-/// The spring block's coefficients `(α, β)` of `B = α u uᵀ + β I` for step `h`.
-#[inline]
-fn block(system: &System, h: f64, t: &SpringTerm, s: usize) -> (f64, f64) {
-    (h * system.springs.damping[s] + h * h * t.k_axial, h * h * t.k_cross)
-}
-
 /// `q = A p` on the free particles (0 on pinned ones), and `p·q`.
-fn apply(
-    system: &System,
-    h: f64,
-    springs: &[SpringTerm],
-    p: &[DVec3],
-    q: &mut [DVec3],
-    partials: &mut [[f64; 2]],
-) -> f64 {
+fn apply(system: &System, springs: &[SpringTerm], p: &[DVec3], q: &mut [DVec3], partials: &mut [[f64; 2]]) -> f64 {
     let ps = &system.particles;
     let adj = &system.adjacency;
     let sum = chunked(q, partials, |first, chunk, part| {
@@ -523,11 +516,9 @@ fn apply(
             }
             let mut y = ps.mass[i] * p[i];
             for slot in adj.range(i) {
-                let s = adj.spring[slot] as usize;
-                let t = &springs[s];
-                let (alpha, beta) = block(system, h, t, s);
+                let t = &springs[adj.spring[slot] as usize];
                 let w = p[i] - p[adj.other[slot] as usize];
-                y += alpha * t.u.dot(w) * t.u + beta * w;
+                y += t.alpha * t.u.dot(w) * t.u + t.beta * w;
             }
             *out = y;
             dot += p[i].dot(y);
@@ -538,7 +529,7 @@ fn apply(
 }
 
 /// The inverse 3×3 diagonal blocks of `A` (zero on pinned particles).
-fn precondition(system: &System, h: f64, springs: &[SpringTerm], inv_block: &mut [DMat3]) {
+fn precondition(system: &System, springs: &[SpringTerm], inv_block: &mut [DMat3]) {
     let ps = &system.particles;
     let adj = &system.adjacency;
     super::kernels::for_each_chunk(inv_block, DOT_CHUNK, |first, chunk| {
@@ -550,11 +541,9 @@ fn precondition(system: &System, h: f64, springs: &[SpringTerm], inv_block: &mut
             }
             let mut m = DMat3::from_diagonal(DVec3::splat(ps.mass[i]));
             for slot in adj.range(i) {
-                let s = adj.spring[slot] as usize;
-                let t = &springs[s];
-                let (alpha, beta) = block(system, h, t, s);
+                let t = &springs[adj.spring[slot] as usize];
                 let u = t.u;
-                m += alpha * DMat3::from_cols(u * u.x, u * u.y, u * u.z) + DMat3::from_diagonal(DVec3::splat(beta));
+                m += t.alpha * DMat3::from_cols(u * u.x, u * u.y, u * u.z) + DMat3::from_diagonal(DVec3::splat(t.beta));
             }
             *out = m.inverse();
         }
@@ -562,21 +551,21 @@ fn precondition(system: &System, h: f64, springs: &[SpringTerm], inv_block: &mut
 }
 
 /// Solves `A sol = b` by PCG from the guess in `sol` (filtered: zero on pinned particles).
-fn solve(system: &System, h: f64, settings: ImplicitSettings, s: &mut Scratch) -> Solved {
+fn solve(system: &System, settings: ImplicitSettings, s: &mut Scratch) -> Solved {
     let springs = &s.springs;
-    precondition(system, h, springs, &mut s.inv_block);
+    precondition(system, springs, &mut s.inv_block);
     let b_norm = norm(&s.b, &mut s.partials);
     if b_norm == 0.0 {
         s.sol.fill(DVec3::ZERO);
         return (0, 0.0, true);
     }
-    apply(system, h, springs, &s.sol, &mut s.q, &mut s.partials);
+    apply(system, springs, &s.sol, &mut s.q, &mut s.partials);
     let [mut rz, mut rr] = update_residual(&mut s.r, &mut s.z, &s.b, &s.q, &s.inv_block, &mut s.partials);
     s.p.copy_from_slice(&s.z);
     let target = settings.cg_tolerance * b_norm;
     let mut it = 0;
     while rr.sqrt() > target && it < settings.cg_max_iterations {
-        let pq = apply(system, h, springs, &s.p, &mut s.q, &mut s.partials);
+        let pq = apply(system, springs, &s.p, &mut s.q, &mut s.partials);
         let alpha = rz / pq;
         let [rz_new, rr_new] =
             step_cg(alpha, &mut s.sol, &mut s.r, &mut s.z, &s.p, &s.q, &s.inv_block, &mut s.partials);
