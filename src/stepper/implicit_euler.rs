@@ -619,13 +619,12 @@ fn step_cg(
     partials: &mut [[f64; 2]],
 ) -> [f64; 2] {
     let partials = &mut partials[..r.len().div_ceil(DOT_CHUNK)];
-    for (x, p) in sol.iter_mut().zip(p) {
-        *x += alpha * *p;
-    }
-    let body = |first: usize, r: &mut [DVec3], z: &mut [DVec3], part: &mut [f64; 2]| {
+    let body = |c: usize, ((sol, r), z): ((&mut [DVec3], &mut [DVec3]), &mut [DVec3]), part: &mut [f64; 2]| {
+        let first = c * DOT_CHUNK;
         let (mut rz, mut rr) = (0.0, 0.0);
         for k in 0..r.len() {
             let i = first + k;
+            sol[k] += alpha * p[i];
             r[k] -= alpha * q[i];
             z[k] = inv_block[i] * r[k];
             rz += r[k].dot(z[k]);
@@ -633,7 +632,20 @@ fn step_cg(
         }
         *part = [rz, rr];
     };
-    zip_chunks(r, z, partials, body)
+    if r.len() <= DOT_CHUNK || rayon::current_num_threads() == 1 {
+        let chunks = sol.chunks_mut(DOT_CHUNK).zip(r.chunks_mut(DOT_CHUNK)).zip(z.chunks_mut(DOT_CHUNK));
+        for (c, (parts, part)) in chunks.zip(partials.iter_mut()).enumerate() {
+            body(c, parts, part);
+        }
+    } else {
+        sol.par_chunks_mut(DOT_CHUNK)
+            .zip(r.par_chunks_mut(DOT_CHUNK))
+            .zip(z.par_chunks_mut(DOT_CHUNK))
+            .zip(partials.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, (parts, part))| body(c, parts, part));
+    }
+    partials.iter().fold([0.0; 2], |acc, p| [acc[0] + p[0], acc[1] + p[1]])
 }
 
 /// Runs `body` over matching [`DOT_CHUNK`] chunks of `a`, `b` and the partials; returns the
