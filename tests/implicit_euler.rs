@@ -295,3 +295,33 @@ fn stiff_cloth_figures() {
         );
     }
 }
+
+fn simulate(args: &[&str]) -> (Option<i32>, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_regcloth")).arg("simulate").args(args).output().unwrap();
+    (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+/// `simulate` warns about unconverged solves, fails on them with `--strict`, and refuses the
+/// solver flags for a stepper without a solve.
+#[test]
+fn simulate_warns_about_unconverged_solves_and_strict_fails() {
+    let capped = ["stiff-cloth-64", "--integrator", "implicit-euler", "--frames", "2", "--cg-max-iterations", "3"];
+    let (code, err) = simulate(&capped);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(
+        err.contains("warning:") && err.contains("worst relative residual") && err.contains("3 iterations"),
+        "{err}"
+    );
+    let (code, err) = simulate(&[&capped[..], &["--strict"]].concat());
+    assert_ne!(code, Some(0), "{err}");
+    assert!(err.contains("--strict") && err.contains("worst relative residual"), "{err}");
+    let (code, err) = simulate(&["stiff-cloth-64", "--integrator", "implicit-euler", "--frames", "2", "--strict"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(!err.contains("warning"), "{err}");
+    let (code, err) = simulate(&["spring1d", "--frames", "2", "--newton-iterations", "2"]);
+    assert_ne!(code, Some(0));
+    assert!(err.contains("--newton-iterations") && err.contains("msm-semi-implicit"), "{err}");
+    let (code, err) = simulate(&["spring1d", "--integrator", "implicit-euler", "--cg-tolerance", "0"]);
+    assert_ne!(code, Some(0));
+    assert!(err.contains("--cg-tolerance"), "{err}");
+}
