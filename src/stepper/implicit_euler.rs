@@ -296,9 +296,7 @@ impl Stepper for ImplicitEuler {
         spring_pass(system, h, &mut s.springs);
         linearised_rhs(system, h, &s.springs, &s.v0, &mut s.b);
         let b0 = norm(&s.b, &mut s.partials);
-        let warm = std::mem::take(&mut s.warm);
-        s.sol.copy_from_slice(&warm);
-        s.warm = warm;
+        s.sol.copy_from_slice(&s.warm);
         self.report.record(solve(system, settings, s));
         s.dv.copy_from_slice(&s.sol);
         set_state(system, h, &s.x0, &s.v0, &s.dv);
