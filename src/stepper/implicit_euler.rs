@@ -681,8 +681,14 @@ mod tests {
     fn steps_allocate_nothing() {
         let _counting = watch();
         let sys = crate::scene::load("cloth-37x23").unwrap().build().unwrap();
-        for threads in [1, 2] {
-            let pool = watched_pool(threads);
+        // The count covers every watched thread: the pools' threads get a moment to start (they
+        // allocate as they do), and a pool another watching test just dropped to wind down
+        // (its threads allocate as they exit). These pools are never dropped, for the same
+        // reason.
+        static POOLS: std::sync::OnceLock<[(usize, rayon::ThreadPool); 2]> = std::sync::OnceLock::new();
+        let pools = POOLS.get_or_init(|| [(1, watched_pool(1)), (2, watched_pool(2))]);
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        for (threads, pool) in pools {
             for newton_iterations in [1, 3] {
                 let settings = ImplicitSettings { newton_iterations, ..ImplicitSettings::default() };
                 let mut stepper = ImplicitEuler::new(settings);
