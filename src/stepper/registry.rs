@@ -24,7 +24,8 @@
 //! ```
 
 use super::{
-    ExplicitEuler, LearntAveraged, LearntSuperposed, SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy,
+    ExplicitEuler, ImplicitEuler, ImplicitSettings, LearntAveraged, LearntSuperposed, SemiImplicitEuler,
+    SimpleSemiImplicitEuler, Stepper, Strategy,
 };
 use crate::error::{Error, Result};
 use crate::spring_model::{LinearSpring, SpringModel};
@@ -49,6 +50,9 @@ pub enum Choice {
 pub enum Build {
     /// A physics-based stepper: needs nothing.
     Physics(fn() -> Box<dyn Stepper>),
+    /// A physics-based stepper with a linear solve: built from its [`ImplicitSettings`]
+    /// ([`StepperInfo::build_with_settings`]), the defaults when built like the others.
+    Implicit(fn(ImplicitSettings) -> Box<dyn Stepper>),
     /// A learnt stepper: needs a learnt spring model. An affine model
     /// ([`SpringModel::affine`]) is built by `linear`, a stepper compiled for
     /// [`LinearSpring`] (the same bits, and no virtual call per spring in any kernel); any other
@@ -69,7 +73,7 @@ impl Build {
                 Some(affine) => linear(affine),
                 None => any(model),
             }),
-            Build::Physics(_) => {
+            Build::Physics(_) | Build::Implicit(_) => {
                 Err(Error::invalid("stepper", name, "is a physics-based stepper and takes no learnt model"))
             }
         }
@@ -80,6 +84,7 @@ impl std::fmt::Debug for Build {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Build::Physics(_) => "Physics",
+            Build::Implicit(_) => "Implicit",
             Build::Learnt { .. } => "Learnt",
         })
     }
@@ -112,8 +117,24 @@ impl StepperInfo {
     pub fn build(&self, model: Option<SharedModel>) -> Result<Box<dyn Stepper>> {
         match (self.build, model) {
             (Build::Physics(make), None) => Ok(make()),
+            (Build::Implicit(make), None) => Ok(make(ImplicitSettings::default())),
             (build, Some(model)) => build.learnt(self.name, model),
             (Build::Learnt { .. }, None) => Err(Error::invalid("stepper", self.name, "needs a learnt model")),
+        }
+    }
+
+    /// Whether this stepper solves a linear system, and so takes [`ImplicitSettings`].
+    #[must_use]
+    pub fn takes_solver_settings(&self) -> bool {
+        matches!(self.build, Build::Implicit(_))
+    }
+
+    /// Builds an implicit stepper with `settings` (checked by its `prepare`); refused by the
+    /// others.
+    pub fn build_with_settings(&self, settings: ImplicitSettings) -> Result<Box<dyn Stepper>> {
+        match self.build {
+            Build::Implicit(make) => Ok(make(settings)),
+            _ => Err(Error::invalid("stepper", self.name, "solves no linear system and takes no solver settings")),
         }
     }
 }
@@ -145,7 +166,7 @@ impl serde::Serialize for StepperInfo {
 }
 
 /// Every stepper, in table order: the integrators, the learnt assemblies, then the variants.
-pub static STEPPERS: [StepperInfo; 7] = [
+pub static STEPPERS: [StepperInfo; 8] = [
     StepperInfo {
         name: "msm-semi-implicit",
         choice: Choice::Integrator("semi-implicit-euler"),
@@ -157,6 +178,12 @@ pub static STEPPERS: [StepperInfo; 7] = [
         choice: Choice::Integrator("explicit-euler"),
         description: "explicit (forward) Euler, for comparison: unstable for an undamped spring",
         build: Build::Physics(|| Box::new(ExplicitEuler::default())),
+    },
+    StepperInfo {
+        name: "msm-implicit",
+        choice: Choice::Integrator("implicit-euler"),
+        description: "backward (implicit) Euler after Baraff & Witkin: one linear solve a step, stable at large steps",
+        build: Build::Implicit(|settings| Box::new(ImplicitEuler::new(settings))),
     },
     StepperInfo {
         name: "learnt-averaged",
@@ -302,12 +329,15 @@ impl Integrator {
     pub const SEMI_IMPLICIT_EULER: Integrator = Integrator(&STEPPERS[0]);
     /// Explicit (forward) Euler.
     pub const EXPLICIT_EULER: Integrator = Integrator(&STEPPERS[1]);
+    /// Backward (implicit) Euler after Baraff & Witkin.
+    pub const IMPLICIT_EULER: Integrator = Integrator(&STEPPERS[2]);
 
     /// The stepper of this integrator.
     #[must_use]
     pub fn stepper(self) -> Box<dyn Stepper> {
         match self.0.build {
             Build::Physics(make) => make(),
+            Build::Implicit(make) => make(ImplicitSettings::default()),
             Build::Learnt { .. } => unreachable!("an integrator's entry is physics-based"),
         }
     }
@@ -315,9 +345,9 @@ impl Integrator {
 
 impl Assembly {
     /// The paper's: predictions with the particle's own velocity, averaged over its springs.
-    pub const AVERAGED: Assembly = Assembly(&STEPPERS[2]);
+    pub const AVERAGED: Assembly = Assembly(&STEPPERS[3]);
     /// The exact one: spring terms with relative velocities, summed like forces.
-    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[3]);
+    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[4]);
 
     /// The stepper of this assembly for `model`.
     ///
@@ -351,6 +381,7 @@ mod tests {
     fn the_named_constants_are_the_entries_they_say() {
         assert_eq!(Integrator::SEMI_IMPLICIT_EULER.name(), "semi-implicit-euler");
         assert_eq!(Integrator::EXPLICIT_EULER.name(), "explicit-euler");
+        assert_eq!(Integrator::IMPLICIT_EULER.name(), "implicit-euler");
         assert_eq!(Assembly::AVERAGED.name(), "averaged");
         assert_eq!(Assembly::SUPERPOSED.name(), "superposed");
     }
@@ -380,7 +411,7 @@ mod tests {
             stepper.steps(&mut s, spec.dt, 20);
             let moved = s.particles.position.iter().zip(&system.particles.position).any(|(a, b)| a != b);
             assert!(moved, "{}: nothing moved", info.name);
-            if info.name != "msm-explicit" && info.name != "learnt-averaged" {
+            if !["msm-explicit", "msm-implicit", "learnt-averaged"].contains(&info.name) {
                 // Every other stepper is the reference step, to round-off.
                 for (a, b) in s.particles.position.iter().zip(&reference.particles.position) {
                     assert!((*a - *b).length() < 1e-9, "{}: {a} against the reference {b}", info.name);
