@@ -116,14 +116,20 @@ fn warp_cloth_matches_benchmark_cloth_py() {
 /// divergence guard (the Warp cloths, hung from two corners, stretch past it after 1 s).
 #[test]
 fn every_built_in_scene_runs_its_default_frames_within_the_guard() {
+    use regcloth::stepper::Integrator;
     for name in scene::builtin::NAMES {
         let spec = scene::load(name).unwrap();
-        let mut sim = regcloth::Simulation::new(
-            spec.build().unwrap(),
-            regcloth::stepper::Integrator::SEMI_IMPLICIT_EULER.stepper(),
-            spec.dt,
-        )
-        .unwrap();
+        // The stiff cloths are for implicit steppers (the semi-implicit step diverges on them).
+        let integrator =
+            if name.starts_with("stiff-cloth") { Integrator::IMPLICIT_EULER } else { Integrator::SEMI_IMPLICIT_EULER };
+        if integrator == Integrator::IMPLICIT_EULER {
+            let mut explicit =
+                regcloth::Simulation::new(spec.build().unwrap(), Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.dt)
+                    .unwrap();
+            let run = explicit.run((spec.frames * spec.substeps) as u64);
+            assert!(matches!(run, Err(regcloth::Error::Diverged(_))), "{name}: semi-implicit Euler should diverge");
+        }
+        let mut sim = regcloth::Simulation::new(spec.build().unwrap(), integrator.stepper(), spec.dt).unwrap();
         let steps = (spec.frames * spec.substeps) as u64;
         if let Err(e) = sim.run(steps) {
             panic!("{name}, {} frames: {e}", spec.frames);

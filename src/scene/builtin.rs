@@ -22,9 +22,9 @@ pub const PAPER_STIFFNESS: f64 = 100.0;
 /// Default spring damping of the paper scenes, N·s/m.
 pub const PAPER_DAMPING: f64 = 1.0;
 
-/// Names of the fixed built-in scenes, in listing order. The stiff cloths, meant for implicit
-/// steppers only (the reference diverges on them), are accepted by [`get`] but not listed.
-pub const NAMES: [&str; 9] = [
+/// Names of the fixed built-in scenes, in listing order. The stiff cloths are meant for
+/// implicit steppers: semi-implicit Euler diverges on them at their default step.
+pub const NAMES: [&str; 11] = [
     "spring1d",
     "rope-2",
     "rope-5",
@@ -34,6 +34,8 @@ pub const NAMES: [&str; 9] = [
     "warp-cloth-32",
     "warp-cloth-64",
     "warp-cloth-128",
+    "stiff-cloth-64",
+    "stiff-cloth-128",
 ];
 
 fn base(name: &str, description: &str, dt: f64, substeps: usize, frames: usize, gravity: [f64; 3]) -> SceneSpec {
