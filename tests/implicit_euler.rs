@@ -296,6 +296,7 @@ fn stiff_cloth_figures() {
     }
 }
 
+#[cfg(feature = "cli")]
 fn simulate(args: &[&str]) -> (Option<i32>, String) {
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_regcloth")).arg("simulate").args(args).output().unwrap();
     (out.status.code(), String::from_utf8_lossy(&out.stderr).into_owned())
@@ -303,6 +304,7 @@ fn simulate(args: &[&str]) -> (Option<i32>, String) {
 
 /// `simulate` warns about unconverged solves, fails on them with `--strict`, and refuses the
 /// solver flags for a stepper without a solve.
+#[cfg(feature = "cli")]
 #[test]
 fn simulate_warns_about_unconverged_solves_and_strict_fails() {
     let capped = ["stiff-cloth-64", "--integrator", "implicit-euler", "--frames", "2", "--cg-max-iterations", "3"];
