@@ -190,6 +190,12 @@ impl Simulation {
         self.stepper.name()
     }
 
+    /// The stepper, to read what it reports ([`Stepper::as_profiled`]). Stepping it directly
+    /// bypasses the step count and the divergence guard.
+    pub fn stepper_mut(&mut self) -> &mut dyn Stepper {
+        self.stepper.as_mut()
+    }
+
     /// One step, then the divergence check. A diverged step is not counted in
     /// [`Simulation::steps`]; the system is left in the state that failed the check.
     pub fn step(&mut self) -> Result<()> {

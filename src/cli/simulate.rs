@@ -6,7 +6,7 @@
 
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
-use crate::cli::stepper_args::{ReportingStepper, SolverArgs, StepperArgs};
+use crate::cli::stepper_args::{SolverArgs, StepperArgs};
 use regcloth::trajectory::{write_csv_frame, write_csv_header};
 use regcloth::{DivergenceGuard, Simulation};
 use std::path::PathBuf;
@@ -89,8 +89,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(path) = &args.out {
         anyhow::Context::context(regcloth::io::output_target(path), "--out")?;
     }
-    let (stepper, solves) = ReportingStepper::new(args.solver.stepper(&args.stepper, &system, spec.dt)?);
-    let mut sim = Simulation::new(system, Box::new(stepper), spec.dt)?;
+    let stepper = args.solver.stepper(&args.stepper, &system, spec.dt)?;
+    let mut sim = Simulation::new(system, stepper, spec.dt)?;
     sim.guard = guard;
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
@@ -127,7 +127,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(trajectory) = &recorded {
         args.export.write(&[(spec.name.as_str(), trajectory)])?;
     }
-    let report = *solves.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let report = sim.stepper_mut().as_profiled().and_then(|p| p.solve_report());
     check_solves(report, args.solver.strict)
 }
 

@@ -3,7 +3,7 @@
 use anyhow::Context;
 use clap::builder::TypedValueParser;
 use regcloth::learning::{LinearSpring, SpringModel, TrainingFrame, TrainingInfo};
-use regcloth::stepper::{Assembly, ImplicitSettings, Integrator, SolveReport, Stepper};
+use regcloth::stepper::{Assembly, ImplicitSettings, Integrator, Stepper};
 use regcloth::System;
 use std::path::PathBuf;
 
@@ -155,64 +155,5 @@ impl SolverArgs {
             args.model.as_ref().map_or(info.name, |_| args.assembly.info().name)
         );
         args.stepper(system, dt)
-    }
-}
-
-/// A stepper that forwards every call to its inner stepper and keeps a copy of the inner
-/// stepper's [`SolveReport`] after each batch of steps, where the caller can read it once the
-/// stepper is owned by a [`regcloth::Simulation`].
-pub struct ReportingStepper {
-    inner: Box<dyn Stepper>,
-    report: std::sync::Arc<std::sync::Mutex<Option<SolveReport>>>,
-}
-
-impl ReportingStepper {
-    /// `inner`, and the cell its report is copied into.
-    pub fn new(inner: Box<dyn Stepper>) -> (Self, std::sync::Arc<std::sync::Mutex<Option<SolveReport>>>) {
-        let report = std::sync::Arc::new(std::sync::Mutex::new(None));
-        (ReportingStepper { inner, report: report.clone() }, report)
-    }
-
-    fn keep_report(&mut self) {
-        let report = self.inner.as_profiled().and_then(|p| p.solve_report());
-        *self.report.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = report;
-    }
-}
-
-impl Stepper for ReportingStepper {
-    fn name(&self) -> &'static str {
-        self.inner.name()
-    }
-
-    fn prepare(&mut self, system: &System, dt: f64) -> regcloth::Result<()> {
-        let r = self.inner.prepare(system, dt);
-        self.keep_report();
-        r
-    }
-
-    fn step(&mut self, system: &mut System, dt: f64) {
-        self.inner.step(system, dt);
-        self.keep_report();
-    }
-
-    fn steps(&mut self, system: &mut System, dt: f64, n: usize) {
-        self.inner.steps(system, dt, n);
-        self.keep_report();
-    }
-
-    fn steps_within(
-        &mut self,
-        system: &mut System,
-        dt: f64,
-        n: usize,
-        bounds: Option<&regcloth::stepper::StateBounds>,
-    ) -> Option<usize> {
-        let r = self.inner.steps_within(system, dt, n, bounds);
-        self.keep_report();
-        r
-    }
-
-    fn as_profiled(&mut self) -> Option<&mut dyn regcloth::stepper::Profiled> {
-        self.inner.as_profiled()
     }
 }
