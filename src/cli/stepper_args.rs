@@ -141,18 +141,25 @@ impl SolverArgs {
         Ok(s)
     }
 
-    /// The stepper of `args` with these solver settings: an implicit integrator takes them;
-    /// any other stepper refuses them, naming the flag.
+    /// The stepper of `args` with these solver settings: an implicit stepper (integrator or
+    /// assembly) takes them; any other stepper refuses them, naming the flag.
     pub fn stepper(&self, args: &StepperArgs, system: &System, dt: f64) -> anyhow::Result<Box<dyn Stepper>> {
-        let info = args.integrator.info();
-        if args.model.is_none() && info.takes_solver_settings() {
-            return Ok(info.build_with_settings(self.settings()?)?);
+        let info = match args.model {
+            Some(_) => args.assembly.info(),
+            None => args.integrator.info(),
+        };
+        if info.takes_solver_settings() {
+            let model = match &args.model {
+                Some(spec) => Some(std::sync::Arc::from(load_model(spec, system, dt)?)),
+                None => None,
+            };
+            return Ok(info.build_with_settings(model, self.settings()?)?);
         }
         anyhow::ensure!(
             !self.any(),
-            "--newton-iterations, --cg-tolerance and --cg-max-iterations apply to an implicit integrator \
-             (--integrator implicit-euler), not to {}",
-            args.model.as_ref().map_or(info.name, |_| args.assembly.info().name)
+            "--newton-iterations, --cg-tolerance and --cg-max-iterations apply to an implicit stepper \
+             (--integrator implicit-euler or --assembly implicit), not to {}",
+            info.name
         );
         args.stepper(system, dt)
     }

@@ -15,7 +15,7 @@
 //! `Δt(1 − cΔt)` (with m = 1). Substituting eq. 1 into eq. 2 gives
 //! `e(t+Δt) = (1 − kΔt²) e + Δt(1 − cΔt) v`.
 
-use super::{SpringModel, TrainingFrame};
+use super::{AxialForce, SpringModel, TrainingFrame};
 
 /// A linear learnt spring: `coefficients[row] = [intercept, coef_e, coef_v]`, rows `[Δe, Δv]`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -63,6 +63,16 @@ impl SpringModel for LinearSpring {
     #[inline]
     fn affine(&self) -> Option<LinearSpring> {
         Some(*self)
+    }
+
+    /// The velocity row times `m/Δt`: `f = (m/Δt)(γ₀ + γ_e e + γ_v v)`, `∂f/∂e = m γ_e/Δt`,
+    /// `∂f/∂v = m γ_v/Δt` (exact: for the analytic map of a spring `(k, c)`, `−k` and `−c` to
+    /// round-off).
+    #[inline]
+    fn axial_force(&self, e: f64, v: f64) -> AxialForce {
+        let g = self.coefficients[1];
+        let scale = self.frame.mass / self.frame.dt;
+        AxialForce { force: scale * (g[0] + g[1] * e + g[2] * v), d_de: scale * g[1], d_dv: scale * g[2] }
     }
 
     /// The rows of [`SpringModel::predict`] over the slices, one loop per call (it vectorises).

@@ -18,6 +18,15 @@
 //! [`SpringModel::predict_batch`] evaluates many states at once; its default calls `predict`
 //! per state, and a regressor with a faster batch form overrides it.
 //!
+//! # The force of a learnt spring
+//!
+//! [`SpringModel::axial_force`] gives the force along the spring that the model implies, and
+//! its derivatives, for the implicit integrator (`learnt-implicit`). A model fitted to
+//! semi-implicit Euler data has `Δv = Δt f(e, v)/m` exactly (the velocity update uses the force
+//! at the start of the step), so the force is recovered from the velocity row at any state:
+//! `f = m Δv/Δt`, whatever the training step. The default differentiates `predict` by central
+//! differences; an affine model gives its coefficients.
+//!
 //! # Time steps
 //!
 //! [`check_step`] checks a simulation step; [`check_training_dt`] checks that a model trained
@@ -42,6 +51,23 @@ pub struct TrainingFrame {
     pub rest_length: f64,
 }
 
+/// A learnt spring's force along its axis in its training frame, and its derivatives
+/// ([`SpringModel::axial_force`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxialForce {
+    /// The force on the particle along the spring, `f = m Δv/Δt`, N (negative pulls it back).
+    pub force: f64,
+    /// `∂f/∂e`, N/m (minus the stiffness).
+    pub d_de: f64,
+    /// `∂f/∂v`, N·s/m (minus the damping).
+    pub d_dv: f64,
+}
+
+/// Relative step of the central differences of [`SpringModel::axial_force`]'s default:
+/// about the cube root of the `f64` epsilon, which balances truncation (`O(η²)`) against
+/// round-off (`O(ε/η)`), for a relative error of about `ε^(2/3)` ≈ 4e-11.
+pub const FORCE_DIFFERENCE_STEP: f64 = 6e-6;
+
 /// A fitted next-state predictor of one spring, in its 1D training frame.
 pub trait SpringModel: Send + Sync {
     /// Predicted `[Δe, Δv]` over one step from elongation `e` and velocity `v`.
@@ -56,6 +82,23 @@ pub trait SpringModel: Send + Sync {
     /// the scalar kernels.
     fn affine(&self) -> Option<LinearSpring> {
         None
+    }
+
+    /// The force along the spring at `(e, v)` that the velocity row implies, `f = m Δv/Δt`
+    /// (see the module docs), and its derivatives.
+    ///
+    /// The default takes the derivatives of `predict` by central differences with steps
+    /// [`FORCE_DIFFERENCE_STEP`] times `max(|e|, L)` and `max(|v|, L/Δt)` (`L`, `Δt` and `m` of
+    /// the training frame); a model with analytic derivatives overrides it.
+    fn axial_force(&self, e: f64, v: f64) -> AxialForce {
+        let TrainingFrame { dt, mass, rest_length } = self.frame();
+        let scale = mass / dt;
+        let force = scale * self.predict(e, v)[1];
+        let (he, hv) =
+            (FORCE_DIFFERENCE_STEP * e.abs().max(rest_length), FORCE_DIFFERENCE_STEP * v.abs().max(rest_length / dt));
+        let d_de = scale * (self.predict(e + he, v)[1] - self.predict(e - he, v)[1]) / (2.0 * he);
+        let d_dv = scale * (self.predict(e, v + hv)[1] - self.predict(e, v - hv)[1]) / (2.0 * hv);
+        AxialForce { force, d_de, d_dv }
     }
 
     /// Predicts `[de[k], dv[k]] = predict(e[k], v[k])` for every `k`: the same bits as
@@ -107,6 +150,11 @@ macro_rules! delegate_spring_model {
             #[inline]
             fn predict_batch(&self, e: &[f64], v: &[f64], de: &mut [f64], dv: &mut [f64]) {
                 (**self).predict_batch(e, v, de, dv)
+            }
+
+            #[inline]
+            fn axial_force(&self, e: f64, v: f64) -> AxialForce {
+                (**self).axial_force(e, v)
             }
         }
     };

@@ -8,9 +8,10 @@
 //! |---|---|---|
 //! | [`SemiImplicitEuler`] | `semi_implicit_euler.rs` | `v ← v + Δt f/m`, then `x ← x + Δt v` (the paper's reference), parallel; [`SimpleSemiImplicitEuler`] is its plain serial twin |
 //! | [`ExplicitEuler`] | `explicit_euler.rs` | `x ← x + Δt v`, then `v ← v + Δt f/m`, both from the old state |
-//! | [`ImplicitEuler`] | `implicit_euler.rs` | backward Euler after Baraff & Witkin: `(M − Δt ∂f/∂v − Δt² ∂f/∂x) Δv = Δt (f + Δt ∂f/∂x v)` by matrix-free PCG |
+//! | [`ImplicitEuler`] | `implicit_euler/` | backward Euler after Baraff & Witkin: `(M − Δt ∂f/∂v − Δt² ∂f/∂x) Δv = Δt (f + Δt ∂f/∂x v)` by matrix-free PCG |
 //! | [`LearntAveraged`] | `learnt_averaged.rs` | the paper's learnt spring, predictions averaged per particle |
 //! | [`LearntSuperposed`] | `learnt_superposed.rs` | our correction: learnt spring terms summed like forces |
+//! | [`LearntImplicit`] | `learnt_implicit.rs` | a learnt spring's force, `f = m Δv/Δt`, integrated by backward Euler |
 //!
 //! The three fast steppers are one engine, [`FastStepper`] (`engine.rs`), over their methods
 //! ([`StepMethod`]: each method's terms and update). How they run a step is their
@@ -32,6 +33,7 @@ pub mod isa;
 pub(crate) mod kernels;
 mod learnt_averaged;
 pub(crate) mod learnt_frame;
+mod learnt_implicit;
 pub(crate) mod learnt_kernels;
 mod learnt_superposed;
 pub mod registry;
@@ -41,7 +43,11 @@ mod state_bounds;
 pub use diagnostics::{Profiled, StageTimes, StepDiagnostics};
 pub use engine::{FastStepper, StepMethod, Strategy};
 pub use explicit_euler::ExplicitEuler;
-pub use implicit_euler::{spring_jacobian, ImplicitEuler, ImplicitSettings, SolveReport, SpringJacobian};
+pub use implicit_euler::{
+    spring_jacobian, Hooke, ImplicitEuler, ImplicitSettings, LearntForce, SolveReport, SpringJacobian, SpringLaw,
+    SpringTerm,
+};
+pub use learnt_implicit::LearntImplicit;
 // The stencil's AVX-512F kernels, at the paths the methods' files use.
 pub use grid_stencil::StencilTuning;
 #[cfg(target_arch = "x86_64")]

@@ -24,8 +24,8 @@
 //! ```
 
 use super::{
-    ExplicitEuler, ImplicitEuler, ImplicitSettings, LearntAveraged, LearntSuperposed, SemiImplicitEuler,
-    SimpleSemiImplicitEuler, Stepper, Strategy,
+    ExplicitEuler, ImplicitEuler, ImplicitSettings, LearntAveraged, LearntImplicit, LearntSuperposed,
+    SemiImplicitEuler, SimpleSemiImplicitEuler, Stepper, Strategy,
 };
 use crate::error::{Error, Result};
 use crate::spring_model::{LinearSpring, SpringModel};
@@ -63,15 +63,32 @@ pub enum Build {
         /// The stepper for any model.
         any: fn(SharedModel) -> Box<dyn Stepper>,
     },
+    /// A learnt stepper with a linear solve: built from a learnt spring model and its
+    /// [`ImplicitSettings`], an affine model as its [`LinearSpring`] as in [`Build::Learnt`].
+    LearntImplicit {
+        /// The stepper for an affine model.
+        linear: fn(LinearSpring, ImplicitSettings) -> Box<dyn Stepper>,
+        /// The stepper for any model.
+        any: fn(SharedModel, ImplicitSettings) -> Box<dyn Stepper>,
+    },
 }
 
 impl Build {
     /// The learnt stepper of this entry for `model`: see [`Build::Learnt`].
     fn learnt(self, name: &str, model: SharedModel) -> Result<Box<dyn Stepper>> {
+        self.learnt_with(name, model, ImplicitSettings::default())
+    }
+
+    /// [`Build::learnt`] with the solver settings of an implicit entry (ignored by the others).
+    fn learnt_with(self, name: &str, model: SharedModel, settings: ImplicitSettings) -> Result<Box<dyn Stepper>> {
         match self {
             Build::Learnt { linear, any } => Ok(match model.affine() {
                 Some(affine) => linear(affine),
                 None => any(model),
+            }),
+            Build::LearntImplicit { linear, any } => Ok(match model.affine() {
+                Some(affine) => linear(affine, settings),
+                None => any(model, settings),
             }),
             Build::Physics(_) | Build::Implicit(_) => {
                 Err(Error::invalid("stepper", name, "is a physics-based stepper and takes no learnt model"))
@@ -86,6 +103,7 @@ impl std::fmt::Debug for Build {
             Build::Physics(_) => "Physics",
             Build::Implicit(_) => "Implicit",
             Build::Learnt { .. } => "Learnt",
+            Build::LearntImplicit { .. } => "LearntImplicit",
         })
     }
 }
@@ -110,7 +128,7 @@ impl StepperInfo {
     /// Whether this stepper needs a learnt model.
     #[must_use]
     pub fn is_learnt(&self) -> bool {
-        matches!(self.build, Build::Learnt { .. })
+        matches!(self.build, Build::Learnt { .. } | Build::LearntImplicit { .. })
     }
 
     /// Builds the stepper: `model` is required by learnt steppers and refused by the others.
@@ -119,21 +137,32 @@ impl StepperInfo {
             (Build::Physics(make), None) => Ok(make()),
             (Build::Implicit(make), None) => Ok(make(ImplicitSettings::default())),
             (build, Some(model)) => build.learnt(self.name, model),
-            (Build::Learnt { .. }, None) => Err(Error::invalid("stepper", self.name, "needs a learnt model")),
+            (Build::Learnt { .. } | Build::LearntImplicit { .. }, None) => {
+                Err(Error::invalid("stepper", self.name, "needs a learnt model"))
+            }
         }
     }
 
     /// Whether this stepper solves a linear system, and so takes [`ImplicitSettings`].
     #[must_use]
     pub fn takes_solver_settings(&self) -> bool {
-        matches!(self.build, Build::Implicit(_))
+        matches!(self.build, Build::Implicit(_) | Build::LearntImplicit { .. })
     }
 
-    /// Builds an implicit stepper with `settings` (checked by its `prepare`); refused by the
-    /// others.
-    pub fn build_with_settings(&self, settings: ImplicitSettings) -> Result<Box<dyn Stepper>> {
-        match self.build {
-            Build::Implicit(make) => Ok(make(settings)),
+    /// Builds an implicit stepper with `settings` (checked by its `prepare`), with `model` as
+    /// [`StepperInfo::build`] takes it; refused by the steppers that solve no linear system.
+    pub fn build_with_settings(
+        &self,
+        model: Option<SharedModel>,
+        settings: ImplicitSettings,
+    ) -> Result<Box<dyn Stepper>> {
+        match (self.build, model) {
+            (Build::Implicit(make), None) => Ok(make(settings)),
+            (build @ Build::LearntImplicit { .. }, Some(model)) => build.learnt_with(self.name, model, settings),
+            (Build::Implicit(_), Some(_)) => {
+                Err(Error::invalid("stepper", self.name, "is a physics-based stepper and takes no learnt model"))
+            }
+            (Build::LearntImplicit { .. }, None) => Err(Error::invalid("stepper", self.name, "needs a learnt model")),
             _ => Err(Error::invalid("stepper", self.name, "solves no linear system and takes no solver settings")),
         }
     }
@@ -166,7 +195,7 @@ impl serde::Serialize for StepperInfo {
 }
 
 /// Every stepper, in table order: the integrators, the learnt assemblies, then the variants.
-pub static STEPPERS: [StepperInfo; 8] = [
+pub static STEPPERS: [StepperInfo; 9] = [
     StepperInfo {
         name: "msm-semi-implicit",
         choice: Choice::Integrator("semi-implicit-euler"),
@@ -201,6 +230,15 @@ pub static STEPPERS: [StepperInfo; 8] = [
         build: Build::Learnt {
             linear: |m| Box::new(LearntSuperposed::new(m)),
             any: |m| Box::new(LearntSuperposed::new(m)),
+        },
+    },
+    StepperInfo {
+        name: "learnt-implicit",
+        choice: Choice::Assembly("implicit"),
+        description: "the learnt spring's force (m Δv/Δt of its velocity row) integrated by backward Euler: any step",
+        build: Build::LearntImplicit {
+            linear: |m, settings| Box::new(LearntImplicit::learnt(m, settings)),
+            any: |m, settings| Box::new(LearntImplicit::learnt(m, settings)),
         },
     },
     StepperInfo {
@@ -338,7 +376,9 @@ impl Integrator {
         match self.0.build {
             Build::Physics(make) => make(),
             Build::Implicit(make) => make(ImplicitSettings::default()),
-            Build::Learnt { .. } => unreachable!("an integrator's entry is physics-based"),
+            Build::Learnt { .. } | Build::LearntImplicit { .. } => {
+                unreachable!("an integrator's entry is physics-based")
+            }
         }
     }
 }
@@ -348,6 +388,8 @@ impl Assembly {
     pub const AVERAGED: Assembly = Assembly(&STEPPERS[3]);
     /// The exact one: spring terms with relative velocities, summed like forces.
     pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[4]);
+    /// A learnt spring's force integrated by backward Euler.
+    pub const IMPLICIT: Assembly = Assembly(&STEPPERS[5]);
 
     /// The stepper of this assembly for `model`.
     ///
@@ -384,6 +426,7 @@ mod tests {
         assert_eq!(Integrator::IMPLICIT_EULER.name(), "implicit-euler");
         assert_eq!(Assembly::AVERAGED.name(), "averaged");
         assert_eq!(Assembly::SUPERPOSED.name(), "superposed");
+        assert_eq!(Assembly::IMPLICIT.name(), "implicit");
     }
 
     /// Every entry builds, prepares and steps a small cloth (a learnt one with the exact map
@@ -411,7 +454,7 @@ mod tests {
             stepper.steps(&mut s, spec.dt, 20);
             let moved = s.particles.position.iter().zip(&system.particles.position).any(|(a, b)| a != b);
             assert!(moved, "{}: nothing moved", info.name);
-            if !["msm-explicit", "msm-implicit", "learnt-averaged"].contains(&info.name) {
+            if !["msm-explicit", "msm-implicit", "learnt-averaged", "learnt-implicit"].contains(&info.name) {
                 // Every other stepper is the reference step, to round-off.
                 for (a, b) in s.particles.position.iter().zip(&reference.particles.position) {
                     assert!((*a - *b).length() < 1e-9, "{}: {a} against the reference {b}", info.name);

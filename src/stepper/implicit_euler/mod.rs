@@ -78,12 +78,16 @@ use super::Stepper;
 use crate::error::{Error, Result};
 use crate::system::System;
 use glam::{DMat3, DVec3};
-use rayon::prelude::*;
+
+mod cg;
+mod law;
+
+use cg::{chunked, norm, solve};
+use law::spring_pass;
+pub use law::{Hooke, LearntForce, SpringLaw, SpringTerm};
 
 /// Particles per chunk of every reduction (fixed, so that sums do not depend on threads).
 pub const DOT_CHUNK: usize = 512;
-/// Springs per chunk of the spring pass.
-const SPRING_CHUNK: usize = 1024;
 /// Most halvings of the Newton step in the line search.
 pub const LINE_SEARCH_HALVINGS: usize = 8;
 
@@ -186,23 +190,6 @@ pub fn spring_jacobian(xi: DVec3, xj: DVec3, rest_length: f64, stiffness: f64, d
     SpringJacobian { dfdx: -stiffness * (uu + g * (DMat3::IDENTITY - uu)), dfdv: -damping * uu }
 }
 
-/// One spring's state for a step: its force on `i`, direction and stiffness split.
-#[derive(Debug, Clone, Copy, Default)]
-struct SpringTerm {
-    /// Force on `i`, N.
-    force: DVec3,
-    /// `u = d/|d|`.
-    u: DVec3,
-    /// `k (1 − g)`: the stiffness along `u`, N/m.
-    k_axial: f64,
-    /// `k g`: the stiffness across, N/m.
-    k_cross: f64,
-    /// `α = h c + h² k (1 − g)` of the block `B = α u uᵀ + β I`, kg.
-    alpha: f64,
-    /// `β = h² k g`, kg.
-    beta: f64,
-}
-
 /// Per-particle scratch of a step.
 #[derive(Debug, Clone, Default)]
 struct Scratch {
@@ -229,19 +216,36 @@ struct Scratch {
     springs: Vec<SpringTerm>,
 }
 
-/// Backward Euler with a matrix-free PCG solve (see the module docs).
+/// Backward Euler with a matrix-free PCG solve (see the module docs), over the springs of a
+/// [`SpringLaw`]: the scene's linear springs by default ([`Hooke`]), a learnt spring's force
+/// with [`LearntForce`] (see [`LearntImplicit`](super::LearntImplicit)).
 #[derive(Debug, Clone, Default)]
-pub struct ImplicitEuler {
+pub struct ImplicitEuler<L = Hooke> {
+    law: L,
     settings: ImplicitSettings,
     scratch: Scratch,
     report: SolveReport,
 }
 
 impl ImplicitEuler {
-    /// A stepper with these settings (checked by `prepare`).
+    /// A stepper over the scene's springs with these settings (checked by `prepare`).
     #[must_use]
     pub fn new(settings: ImplicitSettings) -> Self {
-        ImplicitEuler { settings, ..ImplicitEuler::default() }
+        ImplicitEuler::with_law(Hooke, settings)
+    }
+}
+
+impl<L: SpringLaw> ImplicitEuler<L> {
+    /// A stepper over the springs of `law` with these settings (checked by `prepare`).
+    #[must_use]
+    pub fn with_law(law: L, settings: ImplicitSettings) -> Self {
+        ImplicitEuler { law, settings, scratch: Scratch::default(), report: SolveReport::default() }
+    }
+
+    /// Its spring law.
+    #[must_use]
+    pub fn law(&self) -> &L {
+        &self.law
     }
 
     /// Its settings.
@@ -257,9 +261,9 @@ impl ImplicitEuler {
     }
 }
 
-impl Stepper for ImplicitEuler {
+impl<L: SpringLaw> Stepper for ImplicitEuler<L> {
     fn name(&self) -> &'static str {
-        "msm-implicit"
+        L::NAME
     }
 
     fn prepare(&mut self, system: &System, dt: f64) -> Result<()> {
@@ -293,7 +297,7 @@ impl Stepper for ImplicitEuler {
             s.v0[p] = if ps.inv_mass[p] == 0.0 { DVec3::ZERO } else { ps.velocity[p] };
         }
         // Newton iteration 0, at the start of the step: Baraff and Witkin's system.
-        spring_pass(system, h, &mut s.springs);
+        spring_pass(&self.law, system, h, &mut s.springs);
         linearised_rhs(system, h, &s.springs, &s.v0, &mut s.b);
         let b0 = norm(&s.b, &mut s.partials);
         s.sol.copy_from_slice(&s.warm);
@@ -301,7 +305,7 @@ impl Stepper for ImplicitEuler {
         s.dv.copy_from_slice(&s.sol);
         set_state(system, h, &s.x0, &s.v0, &s.dv);
         if settings.newton_iterations > 1 {
-            newton(system, h, settings, s, b0, &mut self.report);
+            newton(&self.law, system, h, (settings, b0), s, &mut self.report);
         }
         s.warm.copy_from_slice(&s.dv);
     }
@@ -311,7 +315,7 @@ impl Stepper for ImplicitEuler {
     }
 }
 
-impl Profiled for ImplicitEuler {
+impl<L: SpringLaw> Profiled for ImplicitEuler<L> {
     fn time_stages(&mut self, _on: bool) -> bool {
         false
     }
@@ -329,8 +333,17 @@ impl Profiled for ImplicitEuler {
 type Solved = (usize, f64, bool);
 
 /// Newton iterations 1.. (the state holds iterate 0's), with the line search.
-fn newton(system: &mut System, h: f64, settings: ImplicitSettings, s: &mut Scratch, b0: f64, report: &mut SolveReport) {
-    spring_pass(system, h, &mut s.springs);
+///
+/// `b0` is the norm of the first right-hand side, the scale of the stopping test.
+fn newton<L: SpringLaw>(
+    law: &L,
+    system: &mut System,
+    h: f64,
+    (settings, b0): (ImplicitSettings, f64),
+    s: &mut Scratch,
+    report: &mut SolveReport,
+) {
+    spring_pass(law, system, h, &mut s.springs);
     let mut r_norm = residual(system, h, &s.springs, &s.dv, &mut s.res, &mut s.partials);
     for _ in 1..settings.newton_iterations {
         if r_norm <= settings.cg_tolerance * b0 || r_norm == 0.0 {
@@ -348,7 +361,7 @@ fn newton(system: &mut System, h: f64, settings: ImplicitSettings, s: &mut Scrat
                 s.z[p] = s.dv[p] + alpha * s.sol[p];
             }
             set_state(system, h, &s.x0, &s.v0, &s.z);
-            spring_pass(system, h, &mut s.springs);
+            spring_pass(law, system, h, &mut s.springs);
             let trial = residual(system, h, &s.springs, &s.z, &mut s.res, &mut s.partials);
             if trial < r_norm {
                 r_norm = trial;
@@ -375,71 +388,6 @@ fn set_state(system: &mut System, h: f64, x0: &[DVec3], v0: &[DVec3], dv: &[DVec
             ps.position[p] = x0[p] + h * v;
         }
     }
-}
-
-/// Every spring's force, direction and stiffness split at the system's state.
-fn spring_pass(system: &System, h: f64, out: &mut [SpringTerm]) {
-    let (ps, sp) = (&system.particles, &system.springs);
-    let body = |first: usize, chunk: &mut [SpringTerm]| {
-        for (k, t) in chunk.iter_mut().enumerate() {
-            let s = first + k;
-            let (i, j) = (sp.i[s] as usize, sp.j[s] as usize);
-            let (xi, xj) = (ps.position[i], ps.position[j]);
-            let (l, stiffness) = (sp.rest_length[s], sp.stiffness[s]);
-            let force =
-                crate::forces::spring_force(xi, xj, ps.velocity[i], ps.velocity[j], l, stiffness, sp.damping[s]);
-            let d = xi - xj;
-            let len = d.length();
-            let g = (1.0 - l / len).max(0.0);
-            let (k_axial, k_cross) = (stiffness * (1.0 - g), stiffness * g);
-            let (alpha, beta) = (h * sp.damping[s] + h * h * k_axial, h * h * k_cross);
-            *t = SpringTerm { force, u: d * (1.0 / len), k_axial, k_cross, alpha, beta };
-        }
-    };
-    if out.len() <= SPRING_CHUNK || rayon::current_num_threads() == 1 {
-        body(0, out);
-    } else {
-        out.par_chunks_mut(SPRING_CHUNK).enumerate().for_each(|(c, chunk)| body(c * SPRING_CHUNK, chunk));
-    }
-}
-
-/// Runs `body(first, chunk, partial)` over [`DOT_CHUNK`]-particle chunks of `a` and returns
-/// the serial sum of the partials' first entries.
-fn chunked<A: Send>(
-    a: &mut [A],
-    partials: &mut [[f64; 2]],
-    body: impl Fn(usize, &mut [A], &mut [f64; 2]) + Sync,
-) -> [f64; 2] {
-    let partials = &mut partials[..a.len().div_ceil(DOT_CHUNK)];
-    if a.len() <= DOT_CHUNK || rayon::current_num_threads() == 1 {
-        for (c, (chunk, part)) in a.chunks_mut(DOT_CHUNK).zip(partials.iter_mut()).enumerate() {
-            body(c * DOT_CHUNK, chunk, part);
-        }
-    } else {
-        a.par_chunks_mut(DOT_CHUNK)
-            .zip(partials.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, (chunk, part))| body(c * DOT_CHUNK, chunk, part));
-    }
-    partials.iter().fold([0.0; 2], |acc, p| [acc[0] + p[0], acc[1] + p[1]])
-}
-
-/// `|a|`, summed by chunks.
-fn norm(a: &[DVec3], partials: &mut [[f64; 2]]) -> f64 {
-    chunked_read(a.len(), partials, |range| range.map(|p| a[p].length_squared()).sum()).sqrt()
-}
-
-/// `Σ body(chunk)` over [`DOT_CHUNK`]-particle chunks of `0..n`, each chunk summed by `body`
-/// in particle order, then the chunks serially.
-fn chunked_read(n: usize, partials: &mut [[f64; 2]], body: impl Fn(std::ops::Range<usize>) -> f64 + Sync) -> f64 {
-    let partials = &mut partials[..n.div_ceil(DOT_CHUNK)];
-    let run = |c: usize, part: &mut [f64; 2]| part[0] = body(c * DOT_CHUNK..((c + 1) * DOT_CHUNK).min(n));
-    if n <= DOT_CHUNK || rayon::current_num_threads() == 1 {
-        partials.iter_mut().enumerate().for_each(|(c, part)| run(c, part));
-    } else {
-        partials.par_iter_mut().enumerate().for_each(|(c, part)| run(c, part));
-    }
-    partials.iter().fold(0.0, |acc, p| acc + p[0])
 }
 
 /// The spring force on particle `p`, gathered in adjacency order, plus gravity and its
@@ -474,7 +422,7 @@ fn linearised_rhs(system: &System, h: f64, springs: &[SpringTerm], v0: &[DVec3],
             *out = h * (force_on(system, springs, p) + h * kv);
         }
     };
-    super::kernels::for_each_chunk(b, DOT_CHUNK, body);
+    crate::stepper::kernels::for_each_chunk(b, DOT_CHUNK, body);
 }
 
 /// The Newton residual `r = M Δv − h f` (0 on pinned particles) and its norm.
@@ -498,176 +446,6 @@ fn residual(
         *part = [sq, 0.0];
     });
     sum[0].sqrt()
-}
-
-/// `q = A p` on the free particles (0 on pinned ones), and `p·q`.
-fn apply(system: &System, springs: &[SpringTerm], p: &[DVec3], q: &mut [DVec3], partials: &mut [[f64; 2]]) -> f64 {
-    let ps = &system.particles;
-    let adj = &system.adjacency;
-    let sum = chunked(q, partials, |first, chunk, part| {
-        let mut dot = 0.0;
-        for (k, out) in chunk.iter_mut().enumerate() {
-            let i = first + k;
-            if ps.inv_mass[i] == 0.0 {
-                *out = DVec3::ZERO;
-                continue;
-            }
-            let mut y = ps.mass[i] * p[i];
-            for slot in adj.range(i) {
-                let t = &springs[adj.spring[slot] as usize];
-                let w = p[i] - p[adj.other[slot] as usize];
-                y += t.alpha * t.u.dot(w) * t.u + t.beta * w;
-            }
-            *out = y;
-            dot += p[i].dot(y);
-        }
-        *part = [dot, 0.0];
-    });
-    sum[0]
-}
-
-/// The inverse 3×3 diagonal blocks of `A` (zero on pinned particles).
-fn precondition(system: &System, springs: &[SpringTerm], inv_block: &mut [DMat3]) {
-    let ps = &system.particles;
-    let adj = &system.adjacency;
-    super::kernels::for_each_chunk(inv_block, DOT_CHUNK, |first, chunk| {
-        for (k, out) in chunk.iter_mut().enumerate() {
-            let i = first + k;
-            if ps.inv_mass[i] == 0.0 {
-                *out = DMat3::ZERO;
-                continue;
-            }
-            let mut m = DMat3::from_diagonal(DVec3::splat(ps.mass[i]));
-            for slot in adj.range(i) {
-                let t = &springs[adj.spring[slot] as usize];
-                let u = t.u;
-                m += t.alpha * DMat3::from_cols(u * u.x, u * u.y, u * u.z) + DMat3::from_diagonal(DVec3::splat(t.beta));
-            }
-            *out = m.inverse();
-        }
-    });
-}
-
-/// Solves `A sol = b` by PCG from the guess in `sol` (filtered: zero on pinned particles).
-fn solve(system: &System, settings: ImplicitSettings, s: &mut Scratch) -> Solved {
-    let springs = &s.springs;
-    precondition(system, springs, &mut s.inv_block);
-    let b_norm = norm(&s.b, &mut s.partials);
-    if b_norm == 0.0 {
-        s.sol.fill(DVec3::ZERO);
-        return (0, 0.0, true);
-    }
-    apply(system, springs, &s.sol, &mut s.q, &mut s.partials);
-    let [mut rz, mut rr] = update_residual(&mut s.r, &mut s.z, &s.b, &s.q, &s.inv_block, &mut s.partials);
-    s.p.copy_from_slice(&s.z);
-    let target = settings.cg_tolerance * b_norm;
-    let mut it = 0;
-    while rr.sqrt() > target && it < settings.cg_max_iterations {
-        let pq = apply(system, springs, &s.p, &mut s.q, &mut s.partials);
-        let alpha = rz / pq;
-        let [rz_new, rr_new] =
-            step_cg(alpha, &mut s.sol, &mut s.r, &mut s.z, &s.p, &s.q, &s.inv_block, &mut s.partials);
-        let beta = rz_new / rz;
-        (rz, rr) = (rz_new, rr_new);
-        super::kernels::for_each_chunk2(&mut s.p, &mut s.z, DOT_CHUNK, |_, p, z| {
-            for (p, z) in p.iter_mut().zip(z.iter()) {
-                *p = *z + beta * *p;
-            }
-        });
-        it += 1;
-    }
-    let relative = rr.sqrt() / b_norm;
-    (it, relative, relative <= settings.cg_tolerance)
-}
-
-/// `r = b − q`, `z = P⁻¹ r`; returns `[r·z, r·r]`.
-fn update_residual(
-    r: &mut [DVec3],
-    z: &mut [DVec3],
-    b: &[DVec3],
-    q: &[DVec3],
-    inv_block: &[DMat3],
-    partials: &mut [[f64; 2]],
-) -> [f64; 2] {
-    let partials = &mut partials[..r.len().div_ceil(DOT_CHUNK)];
-    let body = |first: usize, r: &mut [DVec3], z: &mut [DVec3], part: &mut [f64; 2]| {
-        let (mut rz, mut rr) = (0.0, 0.0);
-        for k in 0..r.len() {
-            let i = first + k;
-            r[k] = b[i] - q[i];
-            z[k] = inv_block[i] * r[k];
-            rz += r[k].dot(z[k]);
-            rr += r[k].length_squared();
-        }
-        *part = [rz, rr];
-    };
-    zip_chunks(r, z, partials, body)
-}
-
-/// One CG update: `sol += α p`, `r −= α q`, `z = P⁻¹ r`; returns `[r·z, r·r]`.
-#[allow(clippy::too_many_arguments)]
-fn step_cg(
-    alpha: f64,
-    sol: &mut [DVec3],
-    r: &mut [DVec3],
-    z: &mut [DVec3],
-    p: &[DVec3],
-    q: &[DVec3],
-    inv_block: &[DMat3],
-    partials: &mut [[f64; 2]],
-) -> [f64; 2] {
-    let partials = &mut partials[..r.len().div_ceil(DOT_CHUNK)];
-    let body = |c: usize, ((sol, r), z): ((&mut [DVec3], &mut [DVec3]), &mut [DVec3]), part: &mut [f64; 2]| {
-        let first = c * DOT_CHUNK;
-        let (mut rz, mut rr) = (0.0, 0.0);
-        for k in 0..r.len() {
-            let i = first + k;
-            sol[k] += alpha * p[i];
-            r[k] -= alpha * q[i];
-            z[k] = inv_block[i] * r[k];
-            rz += r[k].dot(z[k]);
-            rr += r[k].length_squared();
-        }
-        *part = [rz, rr];
-    };
-    if r.len() <= DOT_CHUNK || rayon::current_num_threads() == 1 {
-        let chunks = sol.chunks_mut(DOT_CHUNK).zip(r.chunks_mut(DOT_CHUNK)).zip(z.chunks_mut(DOT_CHUNK));
-        for (c, (parts, part)) in chunks.zip(partials.iter_mut()).enumerate() {
-            body(c, parts, part);
-        }
-    } else {
-        sol.par_chunks_mut(DOT_CHUNK)
-            .zip(r.par_chunks_mut(DOT_CHUNK))
-            .zip(z.par_chunks_mut(DOT_CHUNK))
-            .zip(partials.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, (parts, part))| body(c, parts, part));
-    }
-    partials.iter().fold([0.0; 2], |acc, p| [acc[0] + p[0], acc[1] + p[1]])
-}
-
-/// Runs `body` over matching [`DOT_CHUNK`] chunks of `a`, `b` and the partials; returns the
-/// partials summed serially.
-fn zip_chunks(
-    a: &mut [DVec3],
-    b: &mut [DVec3],
-    partials: &mut [[f64; 2]],
-    body: impl Fn(usize, &mut [DVec3], &mut [DVec3], &mut [f64; 2]) + Sync,
-) -> [f64; 2] {
-    if a.len() <= DOT_CHUNK || rayon::current_num_threads() == 1 {
-        for (c, ((a, b), part)) in
-            a.chunks_mut(DOT_CHUNK).zip(b.chunks_mut(DOT_CHUNK)).zip(partials.iter_mut()).enumerate()
-        {
-            body(c * DOT_CHUNK, a, b, part);
-        }
-    } else {
-        a.par_chunks_mut(DOT_CHUNK)
-            .zip(b.par_chunks_mut(DOT_CHUNK))
-            .zip(partials.par_iter_mut())
-            .enumerate()
-            .for_each(|(c, ((a, b), part))| body(c * DOT_CHUNK, a, b, part));
-    }
-    partials.iter().fold([0.0; 2], |acc, p| [acc[0] + p[0], acc[1] + p[1]])
 }
 
 #[cfg(test)]
