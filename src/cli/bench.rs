@@ -309,7 +309,11 @@ impl Table {
             speedup,
             vs_reference,
             min_vs_reference,
-            if r.finite { "" } else { "  (diverged: timing meaningless)" }
+            match (r.finite, r.cg_iterations) {
+                (false, _) => "  (diverged: timing meaningless)".to_owned(),
+                (true, Some(it)) => format!("  {it:.1} CG iterations a solve"),
+                (true, None) => String::new(),
+            }
         );
         if r.stage_ms_per_step.is_some() {
             self.staged.push(r);

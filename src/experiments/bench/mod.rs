@@ -240,6 +240,13 @@ pub struct CaseResult {
     /// (empty when not asked for); over several rounds, each block's stages' medians.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub block_stage_ms_per_step: Vec<StageTimes>,
+    /// Mean conjugate-gradient iterations per linear solve, over every step of the case
+    /// (warm-up included), for a stepper that solves one ([`Profiled::solve_report`]); `None`
+    /// for the others.
+    ///
+    /// [`Profiled::solve_report`]: crate::stepper::Profiled::solve_report
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cg_iterations: Option<f64>,
 }
 
 /// Each stage's median over `rounds` (not empty).
@@ -253,6 +260,12 @@ fn median_stages(rounds: &[StageTimes]) -> StageTimes {
         check: stage(|s| s.check),
         wait: stage(|s| s.wait),
     }
+}
+
+/// The median of the values, `None` when any is `None` (or there are none).
+fn median_of(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let v = values.collect::<Option<Vec<f64>>>()?;
+    (!v.is_empty()).then(|| median(&v))
 }
 
 /// Median of `values` (mean of the two middle ones for an even count). `NaN` when empty.
@@ -341,6 +354,8 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         }
         Ok((samples, steps_per_sample, strategy, stages, block_stages))
     })?;
+    let cg_iterations =
+        stepper.as_profiled().and_then(|p| p.solve_report()).filter(|r| r.solves > 0).map(|r| r.mean_iterations());
     let ps = &system.particles;
     let finite = ps.position.iter().chain(&ps.velocity).all(|x| x.is_finite());
     let ms = median(&samples);
@@ -367,6 +382,7 @@ pub fn run_case(case: &Case, timing: &Timing) -> Result<CaseResult> {
         guarded: timing.guarded,
         stage_ms_per_step: stages,
         block_stage_ms_per_step: block_stages,
+        cg_iterations,
     })
 }
 
@@ -407,6 +423,7 @@ impl CaseResult {
             finite: rounds.iter().all(|r| r.finite),
             stage_ms_per_step,
             block_stage_ms_per_step,
+            cg_iterations: median_of(rounds.iter().map(|r| r.cg_iterations)),
             ..first.clone()
         })
     }
@@ -500,6 +517,9 @@ mod tests {
             let case = Case { scene: "cloth-12x10".into(), method, threads: 1 };
             let r = run_case(&case, &timing).unwrap();
             assert!(r.finite && r.guarded && r.ms_per_step > 0.0, "{method}");
+            let solves = method.0.takes_solver_settings();
+            assert_eq!(r.cg_iterations.is_some(), solves, "{method}: {:?}", r.cg_iterations);
+            assert!(r.cg_iterations.is_none_or(|it| it >= 1.0), "{method}: {:?}", r.cg_iterations);
             // The stencil's steps have stages; the other strategies' steps do not.
             let stencil = r.strategy == Some("stencil");
             assert_eq!(r.stage_ms_per_step.is_some(), stencil, "{method}: {:?}", r.strategy);
