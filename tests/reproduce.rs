@@ -201,3 +201,28 @@ fn only_runs_a_subset() {
     assert!(!dir.path().join("table1.csv").exists());
     assert!(dir.path().join("report.html").is_file());
 }
+
+/// The implicit part: both implicit steppers measure the exact stiffness on one spring and the
+/// rope and the semi-implicit cloth's on the cloth; semi-implicit Euler keeps the undamped
+/// cloth's energy where it is stable, backward Euler loses more of it at larger steps.
+#[test]
+fn implicit_statics_are_exact_and_its_damping_grows_with_the_step() {
+    let header = ["scene", "k", "k_semi_implicit", "k_implicit", "k_learnt_implicit"];
+    for r in read_csv("implicit_statics.csv", &header) {
+        let want = if r["scene"] == "paper-cloth-5" { f(&r, "k_semi_implicit") } else { f(&r, "k") };
+        for col in ["k_implicit", "k_learnt_implicit"] {
+            assert!((f(&r, col) / want - 1.0).abs() < 1e-9, "{}: {col} {} against {want}", r["scene"], f(&r, col));
+        }
+    }
+    let rows = read_csv("implicit_damping.csv", &["dt", "energy_lost_semi_implicit", "energy_lost_implicit"]);
+    let mut last = 0.0;
+    for r in &rows {
+        let implicit = f(r, "energy_lost_implicit");
+        assert!(implicit > last && implicit < 1.0, "dt {}: {implicit} after {last}", r["dt"]);
+        last = implicit;
+        if r["energy_lost_semi_implicit"] != "diverged" {
+            assert!(f(r, "energy_lost_semi_implicit").abs() < 0.05, "dt {}", r["dt"]);
+        }
+    }
+    assert_ne!(rows[0]["energy_lost_semi_implicit"], "diverged", "the smallest step is stable");
+}

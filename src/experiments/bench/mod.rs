@@ -600,6 +600,7 @@ mod tests {
                 wait: 0.0,
             }),
             block_stage_ms_per_step: Vec::new(),
+            cg_iterations: None,
         }
     }
 

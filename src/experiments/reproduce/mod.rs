@@ -25,6 +25,7 @@
 
 pub mod config;
 mod figure3;
+mod implicit;
 pub mod plot;
 pub mod report;
 mod stability;
@@ -79,12 +80,14 @@ pub enum Part {
     Figure3,
     /// The stability sweep.
     Stability,
+    /// Backward Euler: statics, numerical damping, sag.
+    Implicit,
 }
 
 impl Part {
     /// Every part, in report order.
-    pub const ALL: [Part; 6] =
-        [Part::Table1, Part::Table2, Part::Figure2, Part::Table3, Part::Figure3, Part::Stability];
+    pub const ALL: [Part; 7] =
+        [Part::Table1, Part::Table2, Part::Figure2, Part::Table3, Part::Figure3, Part::Stability, Part::Implicit];
 
     /// The name used by `--only`.
     #[must_use]
@@ -96,6 +99,7 @@ impl Part {
             Part::Table3 => "table3",
             Part::Figure3 => "figure3",
             Part::Stability => "stability",
+            Part::Implicit => "implicit",
         }
     }
 
@@ -107,7 +111,7 @@ impl Part {
                 Error::invalid(
                     "only",
                     item,
-                    "expected a comma-separated list of table1, table2, figure2, table3, figure3, stability",
+                    "expected a comma-separated list of table1, table2, figure2, table3, figure3, stability, implicit",
                 )
             })?;
             if !parts.contains(&p) {
@@ -246,6 +250,9 @@ fn run_parts(ctx: &mut Ctx<'_, '_>, parts: &[Part]) -> Result<Vec<(Section, f64)
     }
     if want(Part::Stability) {
         sections.push(timed(|| stability::compute(ctx).and_then(|r| stability::write(ctx, &r)))?);
+    }
+    if want(Part::Implicit) {
+        sections.push(timed(|| implicit::compute(ctx).and_then(|r| implicit::write(ctx, &r)))?);
     }
     Ok(sections)
 }
