@@ -128,6 +128,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.export.write(&[(spec.name.as_str(), trajectory)])?;
     }
     let report = sim.stepper_mut().as_profiled().and_then(|p| p.solve_report());
+    if let Some(r) = report {
+        out!(
+            "linear solves    {} ({:.1} CG iterations a solve, at most {}; worst relative residual {:.3e})",
+            r.solves,
+            r.mean_iterations(),
+            r.max_iterations,
+            r.worst_relative_residual
+        );
+    }
     check_solves(report, args.solver.strict)
 }
 
