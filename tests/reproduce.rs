@@ -161,7 +161,14 @@ fn calibrated_cloth_reaches_its_target_within_2_percent() {
 fn stability_rows_cover_the_grid_and_superposed_matches_semi_implicit() {
     let rows = read_csv("stability.csv", &ST);
     let small = ReproduceConfig::small();
-    assert_eq!(rows.len(), 5 * small.stability.k_count * small.stability.dts.len());
+    let steppers = regcloth::stepper::registry::chosen().count();
+    assert_eq!(rows.len(), steppers * small.stability.k_count * small.stability.dts.len());
+    // Backward Euler, with the scene's springs or the learnt spring's force, is stable in
+    // every cell.
+    for r in rows.iter().filter(|r| r["method"].ends_with("implicit") && r["method"] != "msm-semi-implicit") {
+        assert_eq!(r["stable"], "true", "{} k={} dt={}", r["method"], r["k"], r["dt"]);
+    }
+    assert!(rows.iter().any(|r| r["method"] == "learnt-implicit"));
     let key = |r: &HashMap<String, String>| (r["k"].clone(), r["dt"].clone());
     for r in rows.iter().filter(|r| r["method"] == "learnt-superposed") {
         let sie = rows.iter().find(|q| q["method"] == "msm-semi-implicit" && key(q) == key(r)).unwrap();
@@ -200,4 +207,29 @@ fn only_runs_a_subset() {
     assert!(dir.path().join("table3.csv").is_file());
     assert!(!dir.path().join("table1.csv").exists());
     assert!(dir.path().join("report.html").is_file());
+}
+
+/// The implicit part: both implicit steppers measure the exact stiffness on one spring and the
+/// rope and the semi-implicit cloth's on the cloth; semi-implicit Euler keeps the undamped
+/// cloth's energy where it is stable, backward Euler loses more of it at larger steps.
+#[test]
+fn implicit_statics_are_exact_and_its_damping_grows_with_the_step() {
+    let header = ["scene", "k", "k_semi_implicit", "k_implicit", "k_learnt_implicit"];
+    for r in read_csv("implicit_statics.csv", &header) {
+        let want = if r["scene"] == "paper-cloth-5" { f(&r, "k_semi_implicit") } else { f(&r, "k") };
+        for col in ["k_implicit", "k_learnt_implicit"] {
+            assert!((f(&r, col) / want - 1.0).abs() < 1e-9, "{}: {col} {} against {want}", r["scene"], f(&r, col));
+        }
+    }
+    let rows = read_csv("implicit_damping.csv", &["dt", "energy_lost_semi_implicit", "energy_lost_implicit"]);
+    let mut last = 0.0;
+    for r in &rows {
+        let implicit = f(r, "energy_lost_implicit");
+        assert!(implicit > last && implicit < 1.0, "dt {}: {implicit} after {last}", r["dt"]);
+        last = implicit;
+        if r["energy_lost_semi_implicit"] != "diverged" {
+            assert!(f(r, "energy_lost_semi_implicit").abs() < 0.05, "dt {}", r["dt"]);
+        }
+    }
+    assert_ne!(rows[0]["energy_lost_semi_implicit"], "diverged", "the smallest step is stable");
 }
