@@ -6,9 +6,9 @@
 //! from frame 0 when left out, as `regcloth render` infers it) and its `frame_dt`
 //! (`Simulation.frame_dt`; 0 when unknown, and each frame then plays for `1 / fps`).
 
-use crate::{guard, invalid, IntoPy, Interrupted};
+use crate::{float_array, guard, invalid, IntoPy, Interrupted};
 use glam::DVec3;
-use numpy::{AllowTypeChange, PyArrayLike3};
+use numpy::ndarray::Ix3;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use regcloth::experiments::reproduce::{self as report, Part, ReproduceConfig};
@@ -23,10 +23,11 @@ use std::path::PathBuf;
 /// The trajectory of a `(F, N, 3)` array, its topology and frame interval, checked.
 fn trajectory(
     py: Python<'_>,
-    frames: &PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     topology: Option<&str>,
     frame_dt: f64,
 ) -> PyResult<Trajectory> {
+    let frames = float_array::<Ix3>(frames, "frames")?;
     let a = frames.as_array();
     let (f, n, three) = a.dim();
     if three != 3 || f == 0 || n == 0 {
@@ -76,7 +77,7 @@ fn color_by(py: Python<'_>, name: &str) -> PyResult<ColorBy> {
 fn write_gif(
     py: Python<'_>,
     path: PathBuf,
-    frames: PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     topology: Option<&str>,
     frame_dt: f64,
     fps: f64,
@@ -86,7 +87,7 @@ fn write_gif(
     color_by: &str,
     label: &str,
 ) -> PyResult<()> {
-    let t = trajectory(py, &frames, topology, frame_dt)?;
+    let t = trajectory(py, frames, topology, frame_dt)?;
     let (render, anim, color) = (render_settings(size, camera), animation(fps, max_frames), self::color_by(py, color_by)?);
     guard(|| py.detach(|| gif::write_gif(&path, &render, &anim, &[(label, &t)], color, &mut |_, _| {})).py_err(py))
 }
@@ -99,14 +100,14 @@ fn write_gif(
 fn write_glb(
     py: Python<'_>,
     path: PathBuf,
-    frames: PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     topology: Option<&str>,
     frame_dt: f64,
     fps: f64,
     max_frames: usize,
     label: &str,
 ) -> PyResult<()> {
-    let t = trajectory(py, &frames, topology, frame_dt)?;
+    let t = trajectory(py, frames, topology, frame_dt)?;
     animation(fps, max_frames).validate().py_err(py)?;
     let shown = sample_frames(t.frames(), frame_dt, fps, max_frames);
     guard(|| py.detach(|| glb::write_glb(&path, &[(label, &t)], &shown, fps)).py_err(py))
@@ -120,14 +121,14 @@ fn write_glb(
 fn write_obj(
     py: Python<'_>,
     directory: PathBuf,
-    frames: PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     topology: Option<&str>,
     frame_dt: f64,
     fps: f64,
     max_frames: usize,
     label: &str,
 ) -> PyResult<Vec<PathBuf>> {
-    let t = trajectory(py, &frames, topology, frame_dt)?;
+    let t = trajectory(py, frames, topology, frame_dt)?;
     animation(fps, max_frames).validate().py_err(py)?;
     if directory.exists() && !directory.is_dir() {
         return Err(invalid("directory", directory.display(), "not a directory"));
@@ -144,14 +145,14 @@ fn write_obj(
 fn write_html(
     py: Python<'_>,
     path: PathBuf,
-    frames: PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     topology: Option<&str>,
     frame_dt: f64,
     fps: f64,
     max_frames: usize,
     title: &str,
 ) -> PyResult<()> {
-    let t = trajectory(py, &frames, topology, frame_dt)?;
+    let t = trajectory(py, frames, topology, frame_dt)?;
     let settings = ViewerSettings { title: title.to_owned(), fps, max_frames };
     guard(|| py.detach(|| viewer::write_html(&path, &settings, &[(title, &t)])).py_err(py))
 }
@@ -164,7 +165,7 @@ fn write_html(
 fn write_png(
     py: Python<'_>,
     path: PathBuf,
-    frames: PyArrayLike3<'_, f64, AllowTypeChange>,
+    frames: &Bound<'_, PyAny>,
     frame: Option<usize>,
     topology: Option<&str>,
     frame_dt: f64,
@@ -173,7 +174,7 @@ fn write_png(
     color_by: &str,
     label: &str,
 ) -> PyResult<()> {
-    let t = trajectory(py, &frames, topology, frame_dt)?;
+    let t = trajectory(py, frames, topology, frame_dt)?;
     let f = frame.unwrap_or(t.frames() - 1);
     if f >= t.frames() {
         return Err(invalid("frame", f, &format!("the trajectory has {} frames (0..={})", t.frames(), t.frames() - 1)));

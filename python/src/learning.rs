@@ -7,9 +7,9 @@
 //! `X = [e, v]`, `Y = [Δe, Δv]` gives `coef_` (the `(2, 2)` block) and `intercept_`.
 
 use crate::simulation::flatten_rows;
-use crate::{dict, guard, invalid, IntoPy};
-use numpy::ndarray::{Array2, ArrayView2};
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLike2, ToPyArray};
+use crate::{dict, float_array, guard, invalid, IntoPy};
+use numpy::ndarray::{Array2, ArrayView2, Ix2};
+use numpy::{PyArray1, PyArray2, ToPyArray};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -193,8 +193,8 @@ fn samples(x: ArrayView2<'_, f64>, y: ArrayView2<'_, f64>) -> PyResult<Vec<[f64;
 #[allow(non_snake_case, clippy::too_many_arguments)]
 fn fit(
     py: Python<'_>,
-    X: PyArrayLike2<'_, f64, AllowTypeChange>,
-    Y: PyArrayLike2<'_, f64, AllowTypeChange>,
+    X: &Bound<'_, PyAny>,
+    Y: &Bound<'_, PyAny>,
     regressor: &str,
     training: Option<&Bound<'_, PyDict>>,
     solver: &str,
@@ -207,7 +207,8 @@ fn fit(
     let solver = solver.parse().py_err(py)?;
     let settings = OlsSettings { solver, scale_columns, rcond };
     let info = training_info(py, training)?;
-    let data = Dataset { info, samples: samples(X.as_array(), Y.as_array())? };
+    let (x, y) = (float_array::<Ix2>(X, "X")?, float_array::<Ix2>(Y, "Y")?);
+    let data = Dataset { info, samples: samples(x.as_array(), y.as_array())? };
     guard(|| {
         let fitted = py.detach(|| settings.fit(&data)).py_err(py)?;
         Ok(Model::from_linear(fitted))
@@ -293,10 +294,11 @@ impl Model {
     #[pyo3(signature = (coefficients, intercept=None, *, training=None))]
     fn linear(
         py: Python<'_>,
-        coefficients: PyArrayLike2<'_, f64, AllowTypeChange>,
+        coefficients: &Bound<'_, PyAny>,
         intercept: Option<Vec<f64>>,
         training: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let coefficients = float_array::<Ix2>(coefficients, "coefficients")?;
         let c = coefficients.as_array();
         let rows: [[f64; 3]; 2] = match (c.dim(), intercept) {
             ((2, 3), None) => [[c[[0, 0]], c[[0, 1]], c[[0, 2]]], [c[[1, 0]], c[[1, 1]], c[[1, 2]]]],
@@ -337,7 +339,8 @@ impl Model {
 
     /// Predicts ``[de, dv]`` for each row ``[e, v]`` of ``X``: a new ``(N, 2)`` array.
     #[allow(non_snake_case)]
-    fn predict<'py>(&self, py: Python<'py>, X: PyArrayLike2<'py, f64, AllowTypeChange>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn predict<'py>(&self, py: Python<'py>, X: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let X = float_array::<Ix2>(X, "X")?;
         let x = X.as_array();
         if x.ncols() != 2 {
             return Err(invalid("X", format!("an array of shape {:?}", x.dim()), "must have shape (N, 2): columns e, v"));

@@ -141,5 +141,28 @@ fn _regcloth(m: &Bound<'_, PyModule>) -> PyResult<()> {
     simulation::register(m)?;
     learning::register(m)?;
     export::register(m)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
+}
+
+/// An array argument as a float64 array of `D`'s dimensions (converted from any array-like);
+/// anything else is a `ValueError` naming `field` and what was given.
+pub(crate) fn float_array<'py, D: numpy::ndarray::Dimension + 'py>(
+    value: &Bound<'py, PyAny>,
+    field: &str,
+) -> PyResult<numpy::PyArrayLike<'py, f64, D, numpy::AllowTypeChange>> {
+    value.extract().map_err(|_| {
+        let given = match value.getattr("shape") {
+            Ok(shape) => format!("an array of shape {}", shape.repr().map_or_else(|_| "?".into(), |r| r.to_string())),
+            Err(_) => value.repr().map_or_else(|_| "?".into(), |r| r.to_string()),
+        };
+        let dims = D::NDIM.map_or_else(|| "an".to_owned(), |n| format!("a {n}-dimensional"));
+        invalid(field, given, &format!("must be {dims} array of numbers"))
+    })
+}
+
+/// Panics inside [`guard`]: the test of the promise that no panic reaches Python.
+#[pyfunction]
+fn _panic_for_tests() -> PyResult<()> {
+    guard(|| panic!("a panic raised on purpose"))
 }

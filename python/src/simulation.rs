@@ -11,10 +11,11 @@
 
 use crate::learning::{exact_model, Model};
 use crate::scene::Scene;
-use crate::{dict, guard, invalid, IntoPy};
+use crate::{dict, float_array, guard, invalid, IntoPy};
 use glam::DVec3;
 use numpy::ndarray::{Array2, Array3, ArrayView2};
-use numpy::{AllowTypeChange, PyArray2, PyArray3, PyArrayLike2, ToPyArray};
+use numpy::{PyArray2, PyArray3, ToPyArray};
+use numpy::ndarray::Ix2;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -325,7 +326,8 @@ impl Simulation {
     }
 
     #[setter]
-    fn set_positions(&mut self, x: PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<()> {
+    fn set_positions(&mut self, x: &Bound<'_, PyAny>) -> PyResult<()> {
+        let x = float_array::<Ix2>(x, "positions")?;
         let n = self.sim().system.len();
         let v = array_to_vectors("positions", x.as_array(), Some(n))?;
         self.sim().system.particles.position.copy_from_slice(&v);
@@ -340,7 +342,8 @@ impl Simulation {
     }
 
     #[setter]
-    fn set_velocities(&mut self, v: PyArrayLike2<'_, f64, AllowTypeChange>) -> PyResult<()> {
+    fn set_velocities(&mut self, v: &Bound<'_, PyAny>) -> PyResult<()> {
+        let v = float_array::<Ix2>(v, "velocities")?;
         let sim = self.sim();
         let n = sim.system.len();
         let v = array_to_vectors("velocities", v.as_array(), Some(n))?;
