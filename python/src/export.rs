@@ -6,7 +6,7 @@
 //! from frame 0 when left out, as `regcloth render` infers it) and its `frame_dt`
 //! (`Simulation.frame_dt`; 0 when unknown, and each frame then plays for `1 / fps`).
 
-use crate::{float_array, guard, invalid, IntoPy, Interrupted};
+use crate::{float_array, guard, invalid, Interrupted, IntoPy};
 use glam::DVec3;
 use numpy::ndarray::Ix3;
 use pyo3::prelude::*;
@@ -45,7 +45,11 @@ fn trajectory(
         for (p, x) in frame.outer_iter().enumerate() {
             let v = DVec3::new(x[0], x[1], x[2]);
             if !v.is_finite() {
-                return Err(invalid(&format!("frames[{k}, {p}]"), format!("[{}, {}, {}]", v.x, v.y, v.z), "must be finite"));
+                return Err(invalid(
+                    &format!("frames[{k}, {p}]"),
+                    format!("[{}, {}, {}]", v.x, v.y, v.z),
+                    "must be finite",
+                ));
             }
             positions.push(v);
         }
@@ -62,7 +66,13 @@ fn animation(fps: f64, max_frames: usize) -> AnimationSettings {
 }
 
 fn render_settings(size: (u32, u32), camera: (f64, f64)) -> RenderSettings {
-    RenderSettings { width: size.0, height: size.1, azimuth_deg: camera.0, elevation_deg: camera.1, ..RenderSettings::default() }
+    RenderSettings {
+        width: size.0,
+        height: size.1,
+        azimuth_deg: camera.0,
+        elevation_deg: camera.1,
+        ..RenderSettings::default()
+    }
 }
 
 fn color_by(py: Python<'_>, name: &str) -> PyResult<ColorBy> {
@@ -88,7 +98,8 @@ fn write_gif(
     label: &str,
 ) -> PyResult<()> {
     let t = trajectory(py, frames, topology, frame_dt)?;
-    let (render, anim, color) = (render_settings(size, camera), animation(fps, max_frames), self::color_by(py, color_by)?);
+    let (render, anim, color) =
+        (render_settings(size, camera), animation(fps, max_frames), self::color_by(py, color_by)?);
     guard(|| py.detach(|| gif::write_gif(&path, &render, &anim, &[(label, &t)], color, &mut |_, _| {})).py_err(py))
 }
 
@@ -192,7 +203,11 @@ fn write_png(
                 render.color_range = Some(range(s));
                 render.color_label = color.label().to_string();
             }
-            let title = if frame_dt > 0.0 { format!("{label}   t = {:.2} s", f as f64 * frame_dt) } else { format!("{label}   frame {f}") };
+            let title = if frame_dt > 0.0 {
+                format!("{label}   t = {:.2} s", f as f64 * frame_dt)
+            } else {
+                format!("{label}   frame {f}")
+            };
             let panel = Panel { title: &title, state: t.frame(f), topology: &t.topology, scalars: scalars.as_deref() };
             let img = render_panels(&render, &[panel])?;
             save_png(&path, &img)

@@ -60,7 +60,13 @@ fn training_info(py: Python<'_>, training: Option<&Bound<'_, PyDict>>) -> PyResu
     if let Some(d) = training {
         for (key, value) in d.iter() {
             let key: String = key.extract()?;
-            let bad = |_| invalid(&format!("training[{key:?}]"), value.repr().map_or(String::new(), |r| r.to_string()), "has the wrong type");
+            let bad = |_| {
+                invalid(
+                    &format!("training[{key:?}]"),
+                    value.repr().map_or(String::new(), |r| r.to_string()),
+                    "has the wrong type",
+                )
+            };
             match key.as_str() {
                 "stiffness" => info.stiffness = value.extract().map_err(bad)?,
                 "damping" => info.damping = value.extract().map_err(bad)?,
@@ -71,13 +77,11 @@ fn training_info(py: Python<'_>, training: Option<&Bound<'_, PyDict>>) -> PyResu
                 "steps" => info.steps = value.extract().map_err(bad)?,
                 "noise" => info.noise = value.extract().map_err(bad)?,
                 "seed" => info.seed = value.extract().map_err(bad)?,
-                _ => {
-                    return Err(invalid(
-                        "training",
-                        format!("{key:?}"),
-                        "unknown key; expected stiffness, damping, dt, mass, rest_length, stretches, steps, noise or seed",
-                    ))
-                }
+                _ => return Err(invalid(
+                    "training",
+                    format!("{key:?}"),
+                    "unknown key; expected stiffness, damping, dt, mass, rest_length, stretches, steps, noise or seed",
+                )),
             }
         }
     }
@@ -89,7 +93,14 @@ fn training_info(py: Python<'_>, training: Option<&Bound<'_, PyDict>>) -> PyResu
 fn training_dict<'py>(py: Python<'py>, t: &TrainingInfo) -> PyResult<Bound<'py, PyDict>> {
     let d = dict(
         py,
-        &[("stiffness", t.stiffness), ("damping", t.damping), ("dt", t.dt), ("mass", t.mass), ("rest_length", t.rest_length), ("noise", t.noise)],
+        &[
+            ("stiffness", t.stiffness),
+            ("damping", t.damping),
+            ("dt", t.dt),
+            ("mass", t.mass),
+            ("rest_length", t.rest_length),
+            ("noise", t.noise),
+        ],
     )?;
     d.set_item("stretches", t.stretches.clone())?;
     d.set_item("steps", t.steps)?;
@@ -343,7 +354,11 @@ impl Model {
         let X = float_array::<Ix2>(X, "X")?;
         let x = X.as_array();
         if x.ncols() != 2 {
-            return Err(invalid("X", format!("an array of shape {:?}", x.dim()), "must have shape (N, 2): columns e, v"));
+            return Err(invalid(
+                "X",
+                format!("an array of shape {:?}", x.dim()),
+                "must have shape (N, 2): columns e, v",
+            ));
         }
         let e: Vec<f64> = x.column(0).to_vec();
         let v: Vec<f64> = x.column(1).to_vec();

@@ -126,7 +126,10 @@ impl Scene {
     }
 
     fn __repr__(&self) -> String {
-        let mut s = format!("Scene(name={:?}, dt={:?}, substeps={}, frames={}", self.spec.name, self.spec.dt, self.spec.substeps, self.spec.frames);
+        let mut s = format!(
+            "Scene(name={:?}, dt={:?}, substeps={}, frames={}",
+            self.spec.name, self.spec.dt, self.spec.substeps, self.spec.frames
+        );
         if let Some(k) = self.stiffness {
             s.push_str(&format!(", stiffness={k:?}"));
         }

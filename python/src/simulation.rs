@@ -13,9 +13,9 @@ use crate::learning::{exact_model, Model};
 use crate::scene::Scene;
 use crate::{dict, float_array, guard, invalid, IntoPy};
 use glam::DVec3;
+use numpy::ndarray::Ix2;
 use numpy::ndarray::{Array2, Array3, ArrayView2};
 use numpy::{PyArray2, PyArray3, ToPyArray};
-use numpy::ndarray::Ix2;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -283,8 +283,9 @@ impl Simulation {
             return Err(invalid("frames", frames, "is too many to hold in memory"));
         };
         let mut out: Vec<f64> = Vec::new();
-        out.try_reserve_exact(total)
-            .map_err(|_| invalid("frames", frames, &format!("needs {} MB; too many to hold in memory", total / 131_072)))?;
+        out.try_reserve_exact(total).map_err(|_| {
+            invalid("frames", frames, &format!("needs {} MB; too many to hold in memory", total / 131_072))
+        })?;
         out.extend(flatten(&self.sim().system.particles.position));
         guard(|| {
             self.run_chunks(py, std::iter::repeat_n(substeps, frames), |sim| {
