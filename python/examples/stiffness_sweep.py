@@ -35,8 +35,8 @@ def main():
         scene.stiffness = k
         data = regcloth.generate(stiffness=k)
         model = regcloth.fit(data["X"], data["Y"], training=data["training"])
-        msm = sag(regcloth.Simulation(scene), args.frames)
-        learnt = sag(regcloth.Simulation(scene, model=model, assembly="averaged"), args.frames)
+        msm = float(sag(regcloth.Simulation(scene), args.frames))
+        learnt = float(sag(regcloth.Simulation(scene, model=model, assembly="averaged"), args.frames))
         rows.append((k, msm, learnt))
         print(f"k = {k:7.1f} N/m   sag: mass-spring {msm:.4f} m, learnt (averaged) {learnt:.4f} m")
 
