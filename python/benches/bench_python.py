@@ -3,7 +3,8 @@
 1. Stepping: `sim.run_frames(60)` on warp-cloth-128 (60 frames x 16 substeps), against the same
    60 frames run by the library's own frame loop in one call (`Simulation._rust_run_frames`,
    timed inside Rust, no interpreter involved). Each sample is a fresh simulation (the cloth
-   is stepped from its initial state), alternating the two, median of --repeat samples.
+   is stepped from its initial state), the two in alternating order, median of --repeat
+   samples of each.
 2. Reading the state: `sim.positions` (an (N, 3) float64 copy) of a 1024 x 1024 cloth.
 
     python python/benches/bench_python.py [--repeat 7] [--threads N]
@@ -19,13 +20,16 @@ import regcloth
 def stepping(repeat, threads):
     scene = regcloth.load_scene("warp-cloth-128")
     python_s, rust_s = [], []
-    for _ in range(repeat):
-        sim = regcloth.Simulation(scene, threads=threads)
-        start = time.perf_counter()
-        sim.run_frames(60)
-        python_s.append(time.perf_counter() - start)
-        sim = regcloth.Simulation(scene, threads=threads)
-        rust_s.append(sim._rust_run_frames(60))
+    for k in range(repeat):
+        # Alternate which goes first, so that neither always runs on a warmer machine.
+        for through_python in ((True, False) if k % 2 == 0 else (False, True)):
+            sim = regcloth.Simulation(scene, threads=threads)
+            if through_python:
+                start = time.perf_counter()
+                sim.run_frames(60)
+                python_s.append(time.perf_counter() - start)
+            else:
+                rust_s.append(sim._rust_run_frames(60))
     py, rs = statistics.median(python_s), statistics.median(rust_s)
     print(f"warp-cloth-128, 60 frames x 16 substeps ({threads or 'all'} threads), median of {repeat}:")
     print(f"  sim.run_frames(60) from Python   {py * 1e3:9.2f} ms")

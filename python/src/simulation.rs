@@ -125,13 +125,10 @@ pub(crate) fn vectors_to_array<'py>(py: Python<'py>, v: &[DVec3]) -> Bound<'py, 
     PyArray2::from_owned_array(py, Array2::from_shape_vec((v.len(), 3), flat).expect("3 values per vector"))
 }
 
-/// `x, y, z` of each vector in a row-major vector.
+/// `x, y, z` of each vector, row-major: one copy of the vectors' memory (`DVec3` is three
+/// `f64`, `#[repr(C)]`).
 pub(crate) fn flatten(v: &[DVec3]) -> Vec<f64> {
-    let mut flat = Vec::with_capacity(v.len() * 3);
-    for p in v {
-        flat.extend_from_slice(&[p.x, p.y, p.z]);
-    }
-    flat
+    bytemuck::cast_slice::<DVec3, f64>(v).to_vec()
 }
 
 /// The vectors of an `(n, 3)` array, each value checked to be finite; `field` names the
@@ -289,9 +286,7 @@ impl Simulation {
         out.extend(flatten(&self.sim().system.particles.position));
         guard(|| {
             self.run_chunks(py, std::iter::repeat_n(substeps, frames), |sim| {
-                for p in &sim.system.particles.position {
-                    out.extend_from_slice(&[p.x, p.y, p.z]);
-                }
+                out.extend_from_slice(bytemuck::cast_slice(&sim.system.particles.position));
             })
         })?;
         let array = Array3::from_shape_vec((frames + 1, n, 3), out).expect("one row per particle per frame");
