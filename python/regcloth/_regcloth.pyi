@@ -1,6 +1,7 @@
 """Type stubs of the native module (re-exported by ``regcloth``)."""
 
 import os
+import pathlib
 from typing import Any, Literal, overload
 
 import numpy as np
@@ -236,7 +237,7 @@ def write_obj(
     fps: float = 30.0,
     max_frames: int = 300,
     label: str = "regcloth",
-) -> list[str]: ...
+) -> list[pathlib.Path]: ...
 def write_html(
     path: _Path,
     frames: _Array,

@@ -41,6 +41,9 @@ const STEP_CHUNK: u64 = 1024;
 /// number. ``newton_iterations``, ``cg_tolerance`` and ``cg_max_iterations`` set the implicit
 /// integrator's solver; ``max_stretch``, ``max_speed`` and ``max_energy_gain`` the divergence
 /// bounds (``math.inf`` disables one).
+///
+/// One call at a time: while a call steps it (with the GIL released), another thread's call on
+/// the same simulation raises ``RuntimeError`` (already borrowed) instead of waiting.
 #[pyclass(module = "regcloth")]
 pub struct Simulation {
     sim: Mutex<regcloth::Simulation>,

@@ -251,9 +251,9 @@ def test_ctrl_c_stops_a_long_run_with_keyboard_interrupt():
 
 
 def test_long_calls_release_the_gil():
-    sim = regcloth.Simulation(regcloth.load_scene("warp-cloth-32"))
+    sim = regcloth.Simulation(regcloth.load_scene("warp-cloth-64"))
     done = threading.Event()
-    worker = threading.Thread(target=lambda: (sim.run_frames(20), done.set()))
+    worker = threading.Thread(target=lambda: (sim.run_frames(30), done.set()))
     ticks, last, longest = 0, time.perf_counter(), 0.0
     started = time.perf_counter()
     worker.start()
@@ -265,7 +265,7 @@ def test_long_calls_release_the_gil():
     total = time.perf_counter() - started
     assert ticks > 100
     # Holding the GIL for the whole call would stall this loop for about all of it.
-    assert longest < max(0.5 * total, 0.05), (longest, total)
+    assert longest < 0.5 * total, (longest, total)
 
 
 def test_repr_and_properties():
