@@ -5,7 +5,10 @@
    timed inside Rust, no interpreter involved). Each sample is a fresh simulation (the cloth
    is stepped from its initial state), the two in alternating order, median of --repeat
    samples of each.
-2. Reading the state: `sim.positions` (an (N, 3) float64 copy) of a 1024 x 1024 cloth.
+2. The Python loop's own cost per frame (releasing and taking back the GIL, the signal check),
+   from a scene whose frame is one step of one spring: the difference between the two runs of
+   many such frames, divided by their count.
+3. Reading the state: `sim.positions` (an (N, 3) float64 copy) of a 1024 x 1024 cloth.
 
     python python/benches/bench_python.py [--repeat 7] [--threads N]
 """
@@ -37,6 +40,20 @@ def stepping(repeat, threads):
     print(f"  overhead                         {100 * (py / rs - 1):+9.2f} %  (target <= 5 %)")
 
 
+def per_frame_cost(repeat, frames=200_000):
+    scene = regcloth.load_scene("spring1d")
+    scene.substeps = 1
+    python_s, rust_s = [], []
+    for _ in range(repeat):
+        sim = regcloth.Simulation(scene)
+        start = time.perf_counter()
+        sim.run_frames(frames)
+        python_s.append(time.perf_counter() - start)
+        rust_s.append(regcloth.Simulation(scene)._rust_run_frames(frames))
+    extra = (statistics.median(python_s) - statistics.median(rust_s)) / frames
+    print(f"cost of the Python frame loop: {extra * 1e6:.3f} us per frame (spring1d, {frames} frames of 1 step)")
+
+
 def positions(repeat):
     sim = regcloth.Simulation(regcloth.load_scene("cloth-1024x1024"))
     samples = []
@@ -56,6 +73,7 @@ def main():
     parser.add_argument("--threads", type=int, default=None)
     args = parser.parse_args()
     stepping(args.repeat, args.threads)
+    per_frame_cost(args.repeat)
     positions(max(args.repeat, 10))
 
 
