@@ -221,11 +221,11 @@ impl Simulation {
             };
             let settings = solver_settings(py, newton_iterations, cg_tolerance, cg_max_iterations)?;
             let built = match settings {
-                Some(s) if info.takes_solver_settings() && shared.is_none() => info.build_with_settings(s),
+                Some(s) if info.takes_solver_settings() => info.build_with_settings(shared, s),
                 Some(_) => {
                     return Err(PyValueError::new_err(format!(
-                        "newton_iterations, cg_tolerance and cg_max_iterations apply to an implicit integrator \
-                         (stepper=\"implicit-euler\"), not to {}",
+                        "newton_iterations, cg_tolerance and cg_max_iterations apply to an implicit stepper \
+                         (stepper=\"implicit-euler\", or assembly=\"implicit\" with a model), not to {}",
                         info.name
                     )))
                 }

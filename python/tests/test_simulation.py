@@ -193,7 +193,7 @@ def test_inf_disables_a_bound():
         ({"model": "exact", "assembly": "mean"}, "invalid assembly = mean: expected one of averaged, superposed"),
         ({"stepper": "learnt-averaged"}, "invalid stepper = learnt-averaged: needs a learnt model"),
         ({"model": "exact", "stepper": "semi-implicit-euler"}, "invalid stepper = msm-semi-implicit: is a physics-based stepper and takes no learnt model"),
-        ({"cg_tolerance": 1e-3}, "apply to an implicit integrator"),
+        ({"cg_tolerance": 1e-3}, "apply to an implicit stepper"),
         ({"stepper": "implicit-euler", "cg_tolerance": 2.0}, "invalid cg_tolerance = 2: must be a number in (0, 1)"),
         ({"stepper": "implicit-euler", "newton_iterations": 0}, "invalid newton_iterations = 0: must be at least 1"),
         ({"max_stretch": -1.0}, "invalid max_stretch = -1: must be a positive number"),
