@@ -24,6 +24,7 @@
 //! assert!(sim.system.energy().kinetic.is_finite());
 //! ```
 
+pub mod contact;
 pub mod error;
 pub mod experiments;
 pub mod export;

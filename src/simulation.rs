@@ -33,7 +33,15 @@
 //! and the bits are those of calling [`Simulation::step`] once per step, which checks with
 //! [`DivergenceGuard::check`] after each (`tests/guarded_steps.rs`); only the energy bound
 //! makes `run` step one step at a time.
+//!
+//! # Contact
+//!
+//! With a [`ContactStage`] ([`Simulation::set_contact`]) every step is the stage's part
+//! before it (air forces), the stepper's step, and the stage's part after it (self-collision
+//! and colliders), then the guard's check: `run` steps one step at a time, so that every
+//! stepper, on every strategy, gets the contact stage after each of its steps.
 
+use crate::contact::ContactStage;
 use crate::error::{Divergence, DivergenceReason, Error, Result};
 use crate::stepper::{StateBounds, Stepper};
 use crate::system::System;
@@ -157,13 +165,15 @@ pub struct Simulation {
     pub guard: DivergenceGuard,
     /// Total energy before the first step (for the energy bound), J.
     initial_energy: Option<f64>,
+    /// Colliders, self-collision and air, around every step.
+    contact: Option<ContactStage>,
 }
 
 impl Simulation {
     /// Prepares `stepper` for `system` at step `dt`.
     pub fn new(system: System, mut stepper: Box<dyn Stepper>, dt: f64) -> Result<Self> {
         stepper.prepare(&system, dt)?;
-        Ok(Simulation { system, stepper, dt, steps: 0, guard: DivergenceGuard::default(), initial_energy: None })
+        Ok(Simulation { system, stepper, dt, steps: 0, guard: DivergenceGuard::default(), initial_energy: None, contact: None })
     }
 
     /// The time step, s.
@@ -196,13 +206,39 @@ impl Simulation {
         self.stepper.as_mut()
     }
 
+    /// Runs `stage` around every later step, sized for this system (see the module docs).
+    pub fn set_contact(&mut self, mut stage: ContactStage) -> Result<()> {
+        stage.prepare(&self.system)?;
+        self.contact = Some(stage);
+        Ok(())
+    }
+
+    /// The contact stage, if any: its colliders and what the last steps resolved.
+    #[must_use]
+    pub fn contact(&self) -> Option<&ContactStage> {
+        self.contact.as_ref()
+    }
+
+    /// The contact stage, to turn its timing on ([`ContactStage::time_stages`]).
+    pub fn contact_mut(&mut self) -> Option<&mut ContactStage> {
+        self.contact.as_mut()
+    }
+
     /// One step, then the divergence check. A diverged step is not counted in
     /// [`Simulation::steps`]; the system is left in the state that failed the check.
     pub fn step(&mut self) -> Result<()> {
         if self.guard.max_energy_gain.is_some() && self.initial_energy.is_none() {
             self.initial_energy = Some(self.system.energy().total());
         }
-        self.stepper.step(&mut self.system, self.dt);
+        match &mut self.contact {
+            None => self.stepper.step(&mut self.system, self.dt),
+            Some(stage) => {
+                let t = self.steps as f64 * self.dt;
+                stage.before_step(&mut self.system, self.dt, t);
+                self.stepper.step(&mut self.system, self.dt);
+                stage.after_step(&mut self.system, self.dt, (self.steps + 1) as f64 * self.dt);
+            }
+        }
         if let Some(d) = self.guard.check(&self.system, self.steps) {
             return Err(Error::Diverged(d));
         }
@@ -221,9 +257,14 @@ impl Simulation {
     /// Without the energy bound the stepper runs all `n` steps in one call
     /// ([`Stepper::steps_within`]), checking each state against the guard's bounds as it
     /// goes, so a stepper on several threads keeps them for the whole run; the guard then
-    /// names the violation of the state that broke them. With the energy bound, step by step.
+    /// names the violation of the state that broke them. With the energy bound or a contact
+    /// stage, step by step; the contact stage's window ([`ContactStage::window`]) then covers
+    /// these `n` steps.
     pub fn run(&mut self, n: u64) -> Result<()> {
-        if self.guard.max_energy_gain.is_some() {
+        if let Some(stage) = &mut self.contact {
+            stage.reset_window();
+        }
+        if self.guard.max_energy_gain.is_some() || self.contact.is_some() {
             for _ in 0..n {
                 self.step()?;
             }

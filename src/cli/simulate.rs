@@ -91,6 +91,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let stepper = args.solver.stepper(&args.stepper, &system, spec.dt)?;
     let mut sim = Simulation::new(system, stepper, spec.dt)?;
+    if let Some(stage) = spec.contact_stage()? {
+        sim.set_contact(stage)?;
+    }
     sim.guard = guard;
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
@@ -236,6 +239,15 @@ fn print_summary(
     match spring {
         Some(s) => out!("max stretch      {:+.4}% (spring {s})", stretch * 100.0),
         None => out!("max stretch      - (no springs)"),
+    }
+    if let Some(contact) = sim.contact() {
+        let w = contact.window();
+        out!(
+            "contacts         {} in the last frame's busiest step ({} with colliders), deepest penetration {:.3e} m",
+            w.contacts,
+            w.collider_contacts,
+            w.deepest_penetration
+        );
     }
     out!(
         "wall time        {:.3} ms ({:.3} ms stepping, {:.4} ms/step)",

@@ -7,13 +7,20 @@
 //! | `paper-cloth-5`, `paper-cloth-25` | the paper's hanging cloths, 8-neighbour springs, top row pinned |
 //! | `warp-cloth-32`, `-64`, `-128` | NVIDIA Warp's `benchmark_cloth.py` cloth |
 //! | `stiff-cloth-64`, `-128` | Warp's cloth with every spring at k = 1e5, one step per frame at 60 fps: for implicit steppers |
+//! | `drape-sphere` | a 64² cloth dropped onto a sphere resting on a ground plane (`drape-sphere-128`: 128²) |
+//! | `drape-box` | a 64² tablecloth dropped over a box standing on the ground |
+//! | `flag` | a 40x24 cloth pinned along one edge in a gusty wind (drag and lift) |
+//! | `fold` | a 48² cloth standing on its edge that falls onto the ground and onto itself, with self-collision (`fold-128`: 128²) |
 //! | `cloth-WxH` | a general cloth: structural + shear + bend, Warp's parameters, e.g. `cloth-256x256` |
 //!
 //! The paper gives no masses, lengths or time step; the paper scenes use m = 1 and unit rest
 //! length (its 1D derivation has m = 1), Δt = 0.01 s (the value that reproduces its Table 1,
 //! see `regcloth reproduce`) and a small damping so that runs settle.
 
-use super::{ClothSpec, GridPlane, Pins, RopeSpec, SceneSpec, Spring1dSpec, SpringSet};
+use super::{
+    AeroSpec, ClothSpec, ColliderSpec, ContactSpec, ForceSpec, GridPlane, Pins, RopeSpec, SceneSpec, ShapeName,
+    Spring1dSpec, SpringSet, WindSpec,
+};
 
 /// Default time step of the paper scenes, s.
 pub const PAPER_DT: f64 = 0.01;
@@ -24,7 +31,7 @@ pub const PAPER_DAMPING: f64 = 1.0;
 
 /// Names of the fixed built-in scenes, in listing order. The stiff cloths are meant for
 /// implicit steppers: semi-implicit Euler diverges on them at their default step.
-pub const NAMES: [&str; 11] = [
+pub const NAMES: [&str; 15] = [
     "spring1d",
     "rope-2",
     "rope-5",
@@ -36,6 +43,10 @@ pub const NAMES: [&str; 11] = [
     "warp-cloth-128",
     "stiff-cloth-64",
     "stiff-cloth-128",
+    "drape-sphere",
+    "drape-box",
+    "flag",
+    "fold",
 ];
 
 fn base(name: &str, description: &str, dt: f64, substeps: usize, frames: usize, gravity: [f64; 3]) -> SceneSpec {
@@ -53,6 +64,11 @@ fn base(name: &str, description: &str, dt: f64, substeps: usize, frames: usize, 
         springs: vec![],
         forces: vec![],
         pins: vec![],
+        contact: None,
+        colliders: vec![],
+        wind: None,
+        aero: None,
+        source_dir: None,
     }
 }
 
@@ -153,6 +169,104 @@ pub fn stiff_cloth(dim: usize) -> SceneSpec {
     s
 }
 
+/// Grid spacing of the contact scenes' cloths, m.
+pub const CONTACT_SPACING: f64 = 0.02;
+
+/// The soft cloth of the contact scenes: `dim × dim` (or `width × height`), spacing 2 cm,
+/// 10 g a particle, k = 500 N/m, c = 0.1 N·s/m, structural + shear + bend springs, no pins;
+/// 60 frames/s of 16 substeps.
+fn contact_cloth(name: &str, description: &str, (width, height): (usize, usize), plane: GridPlane, frames: usize) -> SceneSpec {
+    let mut s = base(name, description, 1.0 / 60.0 / 16.0, 16, frames, [0.0, -9.8, 0.0]);
+    s.cloth = Some(ClothSpec {
+        width,
+        height,
+        spacing: CONTACT_SPACING,
+        mass: 0.01,
+        stiffness: 500.0,
+        damping: 0.1,
+        springs: vec![SpringSet::Structural, SpringSet::Shear, SpringSet::Bend],
+        pins: Pins::None,
+        plane,
+    });
+    s
+}
+
+fn plane(point: [f64; 3], normal: [f64; 3]) -> ColliderSpec {
+    ColliderSpec { point: Some(point), normal: Some(normal), ..ColliderSpec::new(ShapeName::Plane) }
+}
+
+/// A horizontal `dim²` cloth (x–z, at y = 0) dropped onto a sphere of radius 0.24 of its side
+/// that rests on a ground plane, 3 s.
+#[must_use]
+pub fn drape_sphere(dim: usize) -> SceneSpec {
+    let name = if dim == 64 { "drape-sphere".to_owned() } else { format!("drape-sphere-{dim}") };
+    let desc = format!("a {dim}x{dim} cloth dropped onto a sphere resting on a ground plane (contact, friction 0.5)");
+    let mut s = contact_cloth(&name, &desc, (dim, dim), GridPlane::Xz, 180);
+    let side = (dim - 1) as f64 * CONTACT_SPACING;
+    let (r, mid) = (0.24 * side, 0.5 * side);
+    let top = -0.2 * side;
+    s.contact = Some(ContactSpec::default());
+    s.colliders = vec![
+        ColliderSpec { center: Some([mid, top - r, mid]), radius: Some(r), ..ColliderSpec::new(ShapeName::Sphere) },
+        plane([0.0, top - 2.0 * r, 0.0], [0.0, 1.0, 0.0]),
+    ];
+    s
+}
+
+/// A horizontal `dim²` tablecloth dropped over a box standing on the ground, 3 s.
+#[must_use]
+pub fn drape_box(dim: usize) -> SceneSpec {
+    let desc = format!("a {dim}x{dim} tablecloth dropped over a box standing on the ground (contact, friction 0.5)");
+    let mut s = contact_cloth("drape-box", &desc, (dim, dim), GridPlane::Xz, 180);
+    let side = (dim - 1) as f64 * CONTACT_SPACING;
+    let (half, mid, top, height) = (0.28 * side, 0.5 * side, -0.2 * side, 0.3 * side);
+    s.contact = Some(ContactSpec::default());
+    s.colliders = vec![
+        ColliderSpec {
+            center: Some([mid, top - 0.5 * height, mid]),
+            half_extents: Some([half, 0.5 * height, half]),
+            ..ColliderSpec::new(ShapeName::Box)
+        },
+        plane([0.0, top - height, 0.0], [0.0, 1.0, 0.0]),
+    ];
+    s
+}
+
+/// A 40 × 24 flag hanging from its left edge (pinned), in a gusty wind along +x, with
+/// per-triangle drag and lift, 4 s.
+#[must_use]
+pub fn flag() -> SceneSpec {
+    let (w, h) = (40, 24);
+    let desc = "a 40x24 flag pinned along its left edge in a gusty wind along +x (drag and lift)";
+    let mut s = contact_cloth("flag", desc, (w, h), GridPlane::Xy, 240);
+    if let Some(c) = s.cloth.as_mut() {
+        c.pins = Pins::List((0..h).map(|r| r * w).collect());
+    }
+    s.wind = Some(WindSpec { velocity: [6.0, 0.0, 1.0], gust: 1.5, gust_frequency: 0.7, seed: 1 });
+    s.aero = Some(AeroSpec { drag: 1.0, lift: 0.5 });
+    s
+}
+
+/// A vertical `dim²` cloth standing on its lower edge just above the ground, nudged out of
+/// its plane at two heights so that it folds as it falls onto the ground and onto itself;
+/// self-collision with thickness 1.5 cm, 3 s.
+#[must_use]
+pub fn fold(dim: usize) -> SceneSpec {
+    let name = if dim == 48 { "fold".to_owned() } else { format!("fold-{dim}") };
+    let desc = format!("a {dim}x{dim} cloth standing on its edge that falls onto the ground and onto itself (self-collision)");
+    let mut s = contact_cloth(&name, &desc, (dim, dim), GridPlane::Xy, 180);
+    let thickness = 0.015;
+    let bottom = -((dim - 1) as f64) * CONTACT_SPACING;
+    s.contact = Some(ContactSpec { thickness, friction: 0.5, static_friction: None, self_collision: true });
+    s.colliders = vec![plane([0.0, bottom - 2.0 * thickness, 0.0], [0.0, 1.0, 0.0])];
+    let (upper, middle) = (dim / 4, dim / 2);
+    for col in 0..dim {
+        s.forces.push(ForceSpec { particle: upper * dim + col, force: [0.0, 0.0, 0.02] });
+        s.forces.push(ForceSpec { particle: middle * dim + col, force: [0.0, 0.0, -0.02] });
+    }
+    s
+}
+
 /// The built-in scene called `name`, if any. Accepts the fixed names and `cloth-WxH`.
 #[must_use]
 pub fn get(name: &str) -> Option<SceneSpec> {
@@ -168,6 +282,12 @@ pub fn get(name: &str) -> Option<SceneSpec> {
         "warp-cloth-128" => Some(warp_cloth(128)),
         "stiff-cloth-64" => Some(stiff_cloth(64)),
         "stiff-cloth-128" => Some(stiff_cloth(128)),
+        "drape-sphere" => Some(drape_sphere(64)),
+        "drape-sphere-128" => Some(drape_sphere(128)),
+        "drape-box" => Some(drape_box(64)),
+        "flag" => Some(flag()),
+        "fold" => Some(fold(48)),
+        "fold-128" => Some(fold(128)),
         _ => {
             let dims = name.strip_prefix("cloth-")?;
             let (w, h) = dims.split_once('x')?;

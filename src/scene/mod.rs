@@ -55,6 +55,9 @@
 //! with an error naming its field.
 
 pub mod builtin;
+pub mod contact;
+
+pub use contact::{AeroSpec, ColliderSpec, ContactSpec, ShapeName, WindSpec};
 
 use crate::error::{check_non_negative, check_positive, Error, Result};
 use crate::system::{Particles, Springs, System, Topology};
@@ -104,6 +107,23 @@ pub struct SceneSpec {
     /// prescribed position.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub pins: Vec<PinSpec>,
+    /// Contact settings (see [`contact`]). Default: thickness 0.01 m, friction 0.5, no
+    /// self-collision.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<ContactSpec>,
+    /// Rigid colliders.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub colliders: Vec<ColliderSpec>,
+    /// Wind velocity (acts through `[aero]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wind: Option<WindSpec>,
+    /// Aerodynamic drag and lift of a cloth's triangles.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub aero: Option<AeroSpec>,
+    /// The folder of the scene file, that mesh collider paths are relative to (set by
+    /// [`load`]; `None`: the working directory).
+    #[serde(skip)]
+    pub source_dir: Option<std::path::PathBuf>,
 }
 
 fn one() -> usize {
@@ -368,6 +388,8 @@ impl SceneSpec {
             particles.inv_mass[p] = 0.0;
             particles.velocity[p] = DVec3::ZERO;
         }
+        // The contact tables are checked here too, so that a bad collider fails before a run.
+        self.contact_stage()?;
         System::new(particles, springs, gravity, topology)
     }
 }
@@ -558,7 +580,9 @@ pub fn load(name_or_path: &str) -> Result<SceneSpec> {
     let path = Path::new(name_or_path);
     if path.exists() {
         let text = crate::io::read_to_string(path)?;
-        return SceneSpec::from_toml(&text, path);
+        let mut spec = SceneSpec::from_toml(&text, path)?;
+        spec.source_dir = Some(path.parent().map_or_else(|| Path::new(".").to_owned(), Path::to_owned));
+        return Ok(spec);
     }
     if name_or_path.ends_with(".toml") || name_or_path.contains('/') {
         return Err(Error::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, "no such file")));
