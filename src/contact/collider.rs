@@ -158,7 +158,24 @@ impl Collider {
     }
 
     /// Signed distance and outward normal at world point `x` for the collider at `placed`.
+    ///
+    /// A plane and a sphere are the closed forms `n·(x − p)` and `|x − c| − r` (the same
+    /// values parry gives, an order of magnitude faster than a query through `dyn Shape`);
+    /// the other shapes go through parry.
     pub(crate) fn surface(&self, placed: &PlacedCollider, x: DVec3) -> SurfacePoint {
+        match self.geometry {
+            ColliderGeometry::Plane { normal, .. } => {
+                let n = placed.rotation * normal;
+                return SurfacePoint { distance: n.dot(x - placed.origin), normal: n };
+            }
+            ColliderGeometry::Sphere { radius, .. } => {
+                let r = x - placed.origin;
+                let len = r.length();
+                let normal = if len > 1e-12 { r / len } else { placed.rotation * DVec3::Y };
+                return SurfacePoint { distance: len - radius, normal };
+            }
+            _ => {}
+        }
         let local = placed.rotation.inverse() * (x - placed.origin);
         let (proj, feature) = self.shape.project_local_point_and_get_feature(to_parry(local));
         let offset = local - from_parry(proj.point);

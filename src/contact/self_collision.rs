@@ -9,8 +9,9 @@
 //! every axis, so on each axis the other particle's cell is the particle's own or the
 //! neighbour on the side of the cell's half it sits in: eight cells hold every neighbour of a
 //! particle (not the 27 of a grid of side `thickness`). Each pair is taken once, from its
-//! lower index. Buckets shared by several cells only add candidates that the distance test
-//! rejects.
+//! lower index: a bucket lists its particles in increasing index, so the scan of a bucket
+//! starts after `p` (a binary search). Buckets shared by several cells only add candidates
+//! that the distance test rejects, and a bucket met twice finds its pairs already resolved.
 //!
 //! # Resolving them
 //!
@@ -29,7 +30,7 @@ use crate::system::System;
 use glam::DVec3;
 
 /// Most passes over the pairs in one step.
-pub const ITERATIONS: usize = 4;
+pub const ITERATIONS: usize = 2;
 
 /// The hash grid's buffers, sized once.
 #[derive(Debug, Clone, Default)]
@@ -113,19 +114,13 @@ impl SelfCollision {
         for p in 0..ps.len() {
             let (frac, c) = cell_of(ps.position[p], inv_h);
             let side = [frac.x, frac.y, frac.z].map(|f| if f >= 0.5 { 1 } else { -1 });
-            let mut seen = [usize::MAX; 8];
             for k in 0..8 {
                 let cell = [c[0] + side[0] * (k & 1) as i64, c[1] + side[1] * ((k >> 1) & 1) as i64, c[2] + side[2] * ((k >> 2) & 1) as i64];
                 let b = hash(cell, self.mask);
-                if seen[..k].contains(&b) {
-                    continue;
-                }
-                seen[k] = b;
-                for &q in &self.sorted[self.start[b] as usize..self.start[b + 1] as usize] {
+                let bucket = &self.sorted[self.start[b] as usize..self.start[b + 1] as usize];
+                let after = bucket.partition_point(|&q| q as usize <= p);
+                for &q in &bucket[after..] {
                     let q = q as usize;
-                    if q <= p {
-                        continue;
-                    }
                     let d = ps.position[p] - ps.position[q];
                     let d2 = d.length_squared();
                     if d2 >= detect2 || adjacency.other[adjacency.range(p)].contains(&(q as u32)) {
