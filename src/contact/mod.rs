@@ -107,6 +107,8 @@ pub struct ContactStage {
     air: Option<Air>,
     aero: Option<aero::AeroStage>,
     grid: Option<self_collision::SelfCollision>,
+    /// Per particle: touched a collider in this step.
+    touching: Vec<bool>,
     last_step: ContactReport,
     window: ContactReport,
     timing: Option<StageTimes>,
@@ -137,6 +139,7 @@ impl ContactStage {
             air,
             aero: None,
             grid: None,
+            touching: Vec::new(),
             last_step: ContactReport::default(),
             window: ContactReport::default(),
             timing: None,
@@ -164,6 +167,7 @@ impl ContactStage {
             })?),
         };
         self.grid = self.settings.self_collision.then(|| self_collision::SelfCollision::new(system.len()));
+        self.touching = vec![false; system.len()];
         Ok(())
     }
 
@@ -214,26 +218,26 @@ impl ContactStage {
     }
 
     /// The part after the step that ends at time `t`: self-collision, then the colliders at
-    /// their poses at `t`.
+    /// their poses at `t`; with both, self-collision once more with the particles that touch
+    /// a collider held still, and the colliders once more, so that a collider's projection
+    /// does not push a particle into its neighbour.
     pub fn after_step(&mut self, system: &mut System, dt: f64, t: f64) {
         let mut report = ContactReport::default();
         let thickness = self.settings.thickness;
-        if let Some(grid) = &mut self.grid {
-            let start = self.timing.map(|_| Instant::now());
-            grid.resolve(system, thickness, &mut report);
-            if let (Some(times), Some(s)) = (&mut self.timing, start) {
-                times.self_collision += s.elapsed();
-            }
+        for (placed, c) in self.placed.iter_mut().zip(&self.colliders) {
+            *placed = c.placed(t, thickness);
         }
-        if !self.colliders.is_empty() {
-            let start = self.timing.map(|_| Instant::now());
-            for (placed, c) in self.placed.iter_mut().zip(&self.colliders) {
-                *placed = c.placed(t, thickness);
-            }
-            self.resolve_colliders(system, dt, &mut report);
-            if let (Some(times), Some(s)) = (&mut self.timing, start) {
-                times.colliders += s.elapsed();
-            }
+        if self.touching.len() != system.len() {
+            self.touching = vec![false; system.len()];
+        }
+        self.touching.fill(false);
+        self.self_collision(system, &mut report, false);
+        self.colliders_timed(system, dt, &mut report);
+        if self.grid.is_some() && !self.colliders.is_empty() {
+            let mut again = ContactReport::default();
+            self.self_collision(system, &mut again, true);
+            self.colliders_timed(system, dt, &mut again);
+            report.deepest_penetration = report.deepest_penetration.max(again.deepest_penetration);
         }
         if let Some(times) = &mut self.timing {
             times.steps += 1;
@@ -244,7 +248,28 @@ impl ContactStage {
         self.window.deepest_penetration = self.window.deepest_penetration.max(report.deepest_penetration);
     }
 
-    fn resolve_colliders(&self, system: &mut System, dt: f64, report: &mut ContactReport) {
+    fn self_collision(&mut self, system: &mut System, report: &mut ContactReport, hold_touching: bool) {
+        let Some(grid) = &mut self.grid else { return };
+        let start = self.timing.map(|_| Instant::now());
+        let fixed: &[bool] = if hold_touching { &self.touching } else { &[] };
+        grid.resolve(system, self.settings.thickness, fixed, report);
+        if let (Some(times), Some(s)) = (&mut self.timing, start) {
+            times.self_collision += s.elapsed();
+        }
+    }
+
+    fn colliders_timed(&mut self, system: &mut System, dt: f64, report: &mut ContactReport) {
+        if self.colliders.is_empty() {
+            return;
+        }
+        let start = self.timing.map(|_| Instant::now());
+        self.resolve_colliders(system, dt, report);
+        if let (Some(times), Some(s)) = (&mut self.timing, start) {
+            times.colliders += s.elapsed();
+        }
+    }
+
+    fn resolve_colliders(&mut self, system: &mut System, dt: f64, report: &mut ContactReport) {
         let ps = &mut system.particles;
         let default = (self.settings.static_friction, self.settings.friction);
         for p in 0..ps.len() {
@@ -268,6 +293,7 @@ impl ContactStage {
                 respond(&mut x, &mut v, s, self.settings.thickness, placed, friction, dt);
             }
             if touched {
+                self.touching[p] = true;
                 self.separate(&mut x);
                 ps.position[p] = x;
                 ps.velocity[p] = v;

@@ -30,7 +30,7 @@ use crate::system::System;
 use glam::DVec3;
 
 /// Most passes over the pairs in one step.
-pub const ITERATIONS: usize = 2;
+pub const ITERATIONS: usize = 4;
 
 /// The hash grid's buffers, sized once.
 #[derive(Debug, Clone, Default)]
@@ -86,7 +86,8 @@ impl SelfCollision {
 
     /// Pushes apart every pair of particles closer than `thickness` that no spring joins.
     /// Returns the number of pairs resolved in the first pass and adds them to `report`.
-    pub(crate) fn resolve(&mut self, system: &mut System, thickness: f64, report: &mut ContactReport) -> usize {
+    /// Particles marked in `fixed` are not moved (they rest on a collider).
+    pub(crate) fn resolve(&mut self, system: &mut System, thickness: f64, fixed: &[bool], report: &mut ContactReport) -> usize {
         let n = system.len();
         if self.bucket.len() != n {
             *self = SelfCollision::new(n);
@@ -96,7 +97,7 @@ impl SelfCollision {
         let mut first = 0;
         for pass in 0..ITERATIONS {
             self.rebuild(&system.particles.position, inv_h);
-            let found = self.pass(system, thickness, detect2, inv_h, pass == 0, report);
+            let found = self.pass(system, (thickness, detect2, inv_h), fixed, pass == 0, report);
             if pass == 0 {
                 first = found;
             }
@@ -107,7 +108,14 @@ impl SelfCollision {
         first
     }
 
-    fn pass(&self, system: &mut System, thickness: f64, detect2: f64, inv_h: f64, count: bool, report: &mut ContactReport) -> usize {
+    fn pass(
+        &self,
+        system: &mut System,
+        (thickness, detect2, inv_h): (f64, f64, f64),
+        fixed: &[bool],
+        count: bool,
+        report: &mut ContactReport,
+    ) -> usize {
         let mut found = 0;
         let adjacency = &system.adjacency;
         let ps = &mut system.particles;
@@ -126,7 +134,8 @@ impl SelfCollision {
                     if d2 >= detect2 || adjacency.other[adjacency.range(p)].contains(&(q as u32)) {
                         continue;
                     }
-                    let (wp, wq) = (ps.inv_mass[p], ps.inv_mass[q]);
+                    let weight = |k: usize| if fixed.get(k).copied().unwrap_or(false) { 0.0 } else { ps.inv_mass[k] };
+                    let (wp, wq) = (weight(p), weight(q));
                     let w = wp + wq;
                     if w == 0.0 {
                         continue;
