@@ -173,7 +173,15 @@ impl Simulation {
     /// Prepares `stepper` for `system` at step `dt`.
     pub fn new(system: System, mut stepper: Box<dyn Stepper>, dt: f64) -> Result<Self> {
         stepper.prepare(&system, dt)?;
-        Ok(Simulation { system, stepper, dt, steps: 0, guard: DivergenceGuard::default(), initial_energy: None, contact: None })
+        Ok(Simulation {
+            system,
+            stepper,
+            dt,
+            steps: 0,
+            guard: DivergenceGuard::default(),
+            initial_energy: None,
+            contact: None,
+        })
     }
 
     /// The time step, s.

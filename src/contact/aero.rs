@@ -115,7 +115,8 @@ impl AeroStage {
             let (n, area) = (cross / twice_area, 0.5 * twice_area);
             let cos = n.dot(u) / speed;
             let drag = u * (-self.air.drag * area * n.dot(u).abs());
-            let lift = n * (-self.air.lift * area * (std::f64::consts::FRAC_PI_2 - cos.clamp(-1.0, 1.0).acos()) * speed * speed);
+            let lift = n
+                * (-self.air.lift * area * (std::f64::consts::FRAC_PI_2 - cos.clamp(-1.0, 1.0).acos()) * speed * speed);
             let share = (drag + lift) / 3.0;
             self.force[a] += share;
             self.force[b] += share;

@@ -121,7 +121,12 @@ impl Collider {
     /// # Panics
     /// Never for checked geometry; a mesh that parry refuses is reported by the scene's checks.
     #[must_use]
-    pub fn new(geometry: ColliderGeometry, velocity: DVec3, angular_velocity: DVec3, friction: Option<(f64, f64)>) -> Self {
+    pub fn new(
+        geometry: ColliderGeometry,
+        velocity: DVec3,
+        angular_velocity: DVec3,
+        friction: Option<(f64, f64)>,
+    ) -> Self {
         let (shape, origin, rotation, bounded) = match &geometry {
             ColliderGeometry::Plane { point, normal } => {
                 (SharedShape::halfspace(to_parry(*normal)), *point, DQuat::IDENTITY, false)

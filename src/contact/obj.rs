@@ -22,7 +22,9 @@ pub fn parse_obj(text: &str) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), String> {
             Some("v") => {
                 let xs: Vec<f64> = words
                     .take(3)
-                    .map(|w| w.parse::<f64>().map_err(|_| format!("line {line_no}: vertex coordinate {w:?} is not a number")))
+                    .map(|w| {
+                        w.parse::<f64>().map_err(|_| format!("line {line_no}: vertex coordinate {w:?} is not a number"))
+                    })
                     .collect::<Result<_, _>>()?;
                 if xs.len() != 3 {
                     return Err(format!("line {line_no}: a vertex needs three coordinates"));
@@ -53,7 +55,10 @@ pub fn parse_obj(text: &str) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), String> {
         let resolve = |i: i64| -> Result<u32, String> {
             let k = if i > 0 { i - 1 } else { vertices.len() as i64 + i };
             if i == 0 || k < 0 || k >= vertices.len() as i64 {
-                return Err(format!("line {line_no}: face index {i} out of range (there are {} vertices)", vertices.len()));
+                return Err(format!(
+                    "line {line_no}: face index {i} out of range (there are {} vertices)",
+                    vertices.len()
+                ));
             }
             Ok(k as u32)
         };

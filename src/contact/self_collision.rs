@@ -49,7 +49,9 @@ fn cell_of(x: DVec3, inv_h: f64) -> (DVec3, [i64; 3]) {
 }
 
 fn hash(c: [i64; 3], mask: usize) -> usize {
-    let h = (c[0] as u64).wrapping_mul(73_856_093) ^ (c[1] as u64).wrapping_mul(19_349_663) ^ (c[2] as u64).wrapping_mul(83_492_791);
+    let h = (c[0] as u64).wrapping_mul(73_856_093)
+        ^ (c[1] as u64).wrapping_mul(19_349_663)
+        ^ (c[2] as u64).wrapping_mul(83_492_791);
     (h as usize) & mask
 }
 
@@ -87,7 +89,13 @@ impl SelfCollision {
     /// Pushes apart every pair of particles closer than `thickness` that no spring joins.
     /// Returns the number of pairs resolved in the first pass and adds them to `report`.
     /// Particles marked in `fixed` are not moved (they rest on a collider).
-    pub(crate) fn resolve(&mut self, system: &mut System, thickness: f64, fixed: &[bool], report: &mut ContactReport) -> usize {
+    pub(crate) fn resolve(
+        &mut self,
+        system: &mut System,
+        thickness: f64,
+        fixed: &[bool],
+        report: &mut ContactReport,
+    ) -> usize {
         let n = system.len();
         if self.bucket.len() != n {
             *self = SelfCollision::new(n);
@@ -123,7 +131,11 @@ impl SelfCollision {
             let (frac, c) = cell_of(ps.position[p], inv_h);
             let side = [frac.x, frac.y, frac.z].map(|f| if f >= 0.5 { 1 } else { -1 });
             for k in 0..8 {
-                let cell = [c[0] + side[0] * (k & 1) as i64, c[1] + side[1] * ((k >> 1) & 1) as i64, c[2] + side[2] * ((k >> 2) & 1) as i64];
+                let cell = [
+                    c[0] + side[0] * (k & 1) as i64,
+                    c[1] + side[1] * ((k >> 1) & 1) as i64,
+                    c[2] + side[2] * ((k >> 2) & 1) as i64,
+                ];
                 let b = hash(cell, self.mask);
                 let bucket = &self.sorted[self.start[b] as usize..self.start[b + 1] as usize];
                 let after = bucket.partition_point(|&q| q as usize <= p);

@@ -175,7 +175,13 @@ pub const CONTACT_SPACING: f64 = 0.02;
 /// The soft cloth of the contact scenes: `dim × dim` (or `width × height`), spacing 2 cm,
 /// 10 g a particle, k = 500 N/m, c = 0.1 N·s/m, structural + shear + bend springs, no pins;
 /// 60 frames/s of 16 substeps.
-fn contact_cloth(name: &str, description: &str, (width, height): (usize, usize), plane: GridPlane, frames: usize) -> SceneSpec {
+fn contact_cloth(
+    name: &str,
+    description: &str,
+    (width, height): (usize, usize),
+    plane: GridPlane,
+    frames: usize,
+) -> SceneSpec {
     let mut s = base(name, description, 1.0 / 60.0 / 16.0, 16, frames, [0.0, -9.8, 0.0]);
     s.cloth = Some(ClothSpec {
         width,
@@ -253,7 +259,8 @@ pub fn flag() -> SceneSpec {
 #[must_use]
 pub fn fold(dim: usize) -> SceneSpec {
     let name = if dim == 48 { "fold".to_owned() } else { format!("fold-{dim}") };
-    let desc = format!("a {dim}x{dim} cloth standing on its edge that falls onto the ground and onto itself (self-collision)");
+    let desc =
+        format!("a {dim}x{dim} cloth standing on its edge that falls onto the ground and onto itself (self-collision)");
     let mut s = contact_cloth(&name, &desc, (dim, dim), GridPlane::Xy, 180);
     let thickness = 0.015;
     let bottom = -((dim - 1) as f64) * CONTACT_SPACING;

@@ -56,7 +56,12 @@ pub struct ContactSpec {
 
 impl Default for ContactSpec {
     fn default() -> Self {
-        ContactSpec { thickness: default_thickness(), friction: default_friction(), static_friction: None, self_collision: false }
+        ContactSpec {
+            thickness: default_thickness(),
+            friction: default_friction(),
+            static_friction: None,
+            self_collision: false,
+        }
     }
 }
 
@@ -230,7 +235,9 @@ impl ColliderSpec {
                 format!("not a field of a {} collider (it takes {})", shape_word(self.shape), allowed.join(", ")),
             ));
         }
-        let vec = |name: &str, v: Option<[f64; 3]>| -> Result<DVec3> { finite_vec(&f(name), required(&f(name), self.shape, v)?) };
+        let vec = |name: &str, v: Option<[f64; 3]>| -> Result<DVec3> {
+            finite_vec(&f(name), required(&f(name), self.shape, v)?)
+        };
         let geometry = match self.shape {
             ShapeName::Plane => {
                 let normal = vec("normal", self.normal)?;
@@ -250,8 +257,12 @@ impl ColliderSpec {
             },
             ShapeName::Box => {
                 let h = vec("half_extents", self.half_extents)?;
-                if !(h.min_element() > 0.0) {
-                    return Err(Error::invalid(f("half_extents"), format!("{:?}", h.to_array()), "every half extent must be positive (a degenerate box)"));
+                if h.min_element().is_nan() || h.min_element() <= 0.0 {
+                    return Err(Error::invalid(
+                        f("half_extents"),
+                        format!("{:?}", h.to_array()),
+                        "every half extent must be positive (a degenerate box)",
+                    ));
                 }
                 let rotation = finite_vec(&f("rotation"), self.rotation.unwrap_or([0.0; 3]))?;
                 ColliderGeometry::Box { center: vec("center", self.center)?, half_extents: h, rotation }
@@ -280,8 +291,9 @@ fn load_mesh(field: &str, path: &str, dir: Option<&std::path::Path>) -> Result<C
         .map_err(|e| Error::invalid(field, path, format!("cannot read {}: {e}", full.display())))?;
     let (vertices, mut triangles) =
         obj::parse_obj(&text).map_err(|e| Error::invalid(field, path, format!("not a usable OBJ mesh: {e}")))?;
-    obj::check_closed_mesh(&vertices, &mut triangles)
-        .map_err(|e| Error::invalid(field, path, format!("a mesh collider must be a closed, manifold, oriented surface: {e}")))?;
+    obj::check_closed_mesh(&vertices, &mut triangles).map_err(|e| {
+        Error::invalid(field, path, format!("a mesh collider must be a closed, manifold, oriented surface: {e}"))
+    })?;
     crate::contact::collider::mesh_shape(&vertices, &triangles)
         .map_err(|e| Error::invalid(field, path, format!("parry refuses the mesh: {e}")))?;
     Ok(ColliderGeometry::Mesh { vertices, triangles })
