@@ -68,7 +68,7 @@ fn base(name: &str, description: &str, dt: f64, substeps: usize, frames: usize, 
         colliders: vec![],
         wind: None,
         aero: None,
-        source_dir: None,
+        source_dir: super::SourceDir::default(),
     }
 }
 

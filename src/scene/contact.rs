@@ -329,7 +329,7 @@ impl SceneSpec {
             .colliders
             .iter()
             .enumerate()
-            .map(|(n, c)| c.build(&format!("colliders[{n}]"), self.source_dir.as_deref()))
+            .map(|(n, c)| c.build(&format!("colliders[{n}]"), self.source_dir.0.as_deref()))
             .collect::<Result<Vec<_>>>()?;
         if air.is_some() && self.cloth.is_none() {
             return Err(Error::invalid("aero", "given", "air forces need a [cloth] grid's triangles"));

@@ -123,7 +123,18 @@ pub struct SceneSpec {
     /// The folder of the scene file, that mesh collider paths are relative to (set by
     /// [`load`]; `None`: the working directory).
     #[serde(skip)]
-    pub source_dir: Option<std::path::PathBuf>,
+    pub source_dir: SourceDir,
+}
+
+/// Where a scene file lies, for the paths inside it. Not part of what the scene is: two
+/// scenes with the same fields are equal wherever they were read from.
+#[derive(Debug, Clone, Default)]
+pub struct SourceDir(pub Option<std::path::PathBuf>);
+
+impl PartialEq for SourceDir {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 fn one() -> usize {
@@ -581,7 +592,7 @@ pub fn load(name_or_path: &str) -> Result<SceneSpec> {
     if path.exists() {
         let text = crate::io::read_to_string(path)?;
         let mut spec = SceneSpec::from_toml(&text, path)?;
-        spec.source_dir = Some(path.parent().map_or_else(|| Path::new(".").to_owned(), Path::to_owned));
+        spec.source_dir = SourceDir(Some(path.parent().map_or_else(|| Path::new(".").to_owned(), Path::to_owned)));
         return Ok(spec);
     }
     if name_or_path.ends_with(".toml") || name_or_path.contains('/') {
