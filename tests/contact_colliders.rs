@@ -30,7 +30,8 @@ fn distance(g: &ColliderGeometry, velocity: DVec3, t: f64, x: DVec3) -> f64 {
         }
         ColliderGeometry::Box { center, half_extents, rotation } => box_sdf(*center + shift, *half_extents, *rotation),
         ColliderGeometry::Mesh { vertices, .. } => {
-            let (lo, hi) = vertices.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+            let (lo, hi) =
+                vertices.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
             box_sdf((lo + hi) * 0.5 + shift, (hi - lo) * 0.5, DVec3::ZERO)
         }
     }
@@ -66,7 +67,11 @@ fn drape_sphere_and_drape_box_never_penetrate() {
         let spec = scene::load(name).unwrap();
         let sim = run_checked(&spec, Integrator::SEMI_IMPLICIT_EULER.stepper(), spec.frames * spec.substeps);
         // The cloth came to lie on the collider: many contacts in the last step.
-        assert!(sim.contact().unwrap().last_step().collider_contacts > 200, "{name}: {:?}", sim.contact().unwrap().last_step());
+        assert!(
+            sim.contact().unwrap().last_step().collider_contacts > 200,
+            "{name}: {:?}",
+            sim.contact().unwrap().last_step()
+        );
     }
 }
 
@@ -261,7 +266,12 @@ fn bad_meshes_are_errors_naming_the_path() {
     let dir = tempfile::tempdir().unwrap();
     let open: String = CUBE.lines().take(13).map(|l| format!("{l}\n")).collect();
     let non_manifold = format!("{CUBE}f 1 2 3\n");
-    for (obj, why) in [("", "no faces"), ("v 0 0 0\n", "no faces"), (open.as_str(), "not closed"), (non_manifold.as_str(), "non-manifold")] {
+    for (obj, why) in [
+        ("", "no faces"),
+        ("v 0 0 0\n", "no faces"),
+        (open.as_str(), "not closed"),
+        (non_manifold.as_str(), "non-manifold"),
+    ] {
         let path = mesh_scene(dir.path(), "[[colliders]]\nshape = \"mesh\"\npath = \"table.obj\"\n");
         std::fs::write(dir.path().join("table.obj"), obj).unwrap();
         let msg = scene::load(&path).unwrap().build().unwrap_err().to_string();

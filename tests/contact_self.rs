@@ -19,7 +19,8 @@ fn fold_keeps_particles_that_share_no_spring_apart_after_every_frame() {
     let mut lowest = f64::INFINITY;
     for frame in 1..=spec.frames {
         sim.run(spec.substeps as u64).unwrap();
-        self_contacts += sim.contact().unwrap().window().contacts - sim.contact().unwrap().window().collider_contacts.min(sim.contact().unwrap().window().contacts);
+        self_contacts += sim.contact().unwrap().window().contacts
+            - sim.contact().unwrap().window().collider_contacts.min(sim.contact().unwrap().window().contacts);
         let x = &sim.system.particles.position;
         lowest = lowest.min(x.iter().map(|p| p.y).fold(f64::INFINITY, f64::min));
         for p in 0..n {
