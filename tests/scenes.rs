@@ -130,6 +130,10 @@ fn every_built_in_scene_runs_its_default_frames_within_the_guard() {
             assert!(matches!(run, Err(regcloth::Error::Diverged(_))), "{name}: semi-implicit Euler should diverge");
         }
         let mut sim = regcloth::Simulation::new(spec.build().unwrap(), integrator.stepper(), spec.dt).unwrap();
+        // The contact scenes with their colliders, self-collision and air, as `simulate` runs them.
+        if let Some(stage) = spec.contact_stage().unwrap() {
+            sim.set_contact(stage).unwrap();
+        }
         let steps = (spec.frames * spec.substeps) as u64;
         if let Err(e) = sim.run(steps) {
             panic!("{name}, {} frames: {e}", spec.frames);

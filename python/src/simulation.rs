@@ -248,6 +248,10 @@ impl Simulation {
                     None => make(),
                 })
                 .py_err(py)?;
+            // Colliders, self-collision and air, as `simulate` runs them.
+            if let Some(stage) = scene.spec.contact_stage().py_err(py)? {
+                sim.set_contact(stage).py_err(py)?;
+            }
             sim.guard = guard_bounds;
             Ok(Simulation { sim: Mutex::new(sim), pool, substeps: scene.spec.substeps, scene_name: scene.spec.name })
         })
