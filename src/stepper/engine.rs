@@ -327,6 +327,22 @@ impl<R: RowMethod> RowMethod for &R {
         unsafe { (**self).spring_row_avx512(direction, a, b, a_cols, b_first, out, longest) }
     }
 
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    unsafe fn spring_row_avx2(
+        &self,
+        direction: usize,
+        a: &StateRow,
+        b: &StateRow,
+        a_cols: std::ops::Range<usize>,
+        b_first: usize,
+        out: &mut [&mut [f64]],
+        longest: Option<&mut f64>,
+    ) -> bool {
+        // SAFETY: the CPU has AVX2 (this method's contract, passed on).
+        unsafe { (**self).spring_row_avx2(direction, a, b, a_cols, b_first, out, longest) }
+    }
+
     #[inline(always)]
     fn update_row(
         &self,

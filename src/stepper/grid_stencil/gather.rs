@@ -5,6 +5,7 @@ use super::{
     method::RowMethod,
     rows::CHUNK,
     scratch::{padded, ring_offset, BlockScratch, LINE, MAX_ENTRIES},
+    stages::Wide,
 };
 
 /// Stage 3: the sums of every particle of row `r`, in the stencil's order.
@@ -13,7 +14,7 @@ use super::{
 /// `−1·t` is `−t` and `s + (−t)` is `s − t`); an entry whose spring row lies above the grid is a
 /// zero row.
 #[inline(always)]
-pub(super) fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: bool) {
+pub(super) fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch: &mut BlockScratch, wide: Wide) {
     let w = stencil.width;
     const ZERO_ROW: usize = usize::MAX;
     let end_channel = K::END_CHANNEL;
@@ -97,7 +98,7 @@ pub(super) fn scratch_sums(sums: &mut [Vec<f64>], n: usize) -> [&mut [f64]; 6] {
 /// [`sum_entries`] for scaled terms ([`RowMethod::SCALED_TERMS`]): with `rows[k]` entry `k`'s
 /// `[s₀, s₁, u_x, u_y, u_z]` rows, sum row `3j + a` gets `± s_j · u_a` for each entry in order
 /// (from `+0` for the `first` group), the product the spring stage of an unscaled method would
-/// have stored. With `wide`, the sign
+/// have stored. In the AVX-512F build (`wide`), the sign
 /// patterns of the built-in cloths run the AVX-512F kernel (`scaled_gather_avx512`).
 #[inline(always)]
 pub(super) fn sum_scaled_entries(
@@ -105,7 +106,7 @@ pub(super) fn sum_scaled_entries(
     rows: &[[&[f64]; 5]; SCALED_GROUP],
     signs: &[f64; SCALED_GROUP],
     first: bool,
-    wide: bool,
+    wide: Wide,
 ) {
     let negative = (0..SCALED_GROUP).filter(|&k| signs[k] < 0.0).fold(0, |mask, k| mask | 1 << k);
     match (negative, first) {
@@ -117,20 +118,20 @@ pub(super) fn sum_scaled_entries(
     }
 }
 
-/// [`sum_scaled_entries`] for one sign pattern: `−` where bit `k` of `NEGATIVE` is set. With
-/// `wide`, the whole chunks of columns run the AVX-512F kernel; the rest (all of them without
+/// [`sum_scaled_entries`] for one sign pattern: `−` where bit `k` of `NEGATIVE` is set. In the
+/// AVX-512F build (`wide`), the whole chunks of columns run the AVX-512F kernel; the rest (all of them without
 /// it) run in chunks of [`CHUNK`] through fixed-size arrays, then one by one.
 #[inline(always)]
 pub(super) fn sum_scaled_group<const NEGATIVE: u32, const FROM_ZERO: bool>(
     sums: &mut [&mut [f64]; 6],
     rows: &[[&[f64]; 5]; SCALED_GROUP],
-    wide: bool,
+    wide: Wide,
 ) {
     let n = sums[0].len();
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
-    if wide {
-        // SAFETY: `wide` only in the AVX-512F build of the stage, on a CPU with it (`Wide`).
+    if wide.avx512() {
+        // SAFETY: `Wide::Avx512` only in the AVX-512F build of the stage, on a CPU with it (`Wide`).
         done = unsafe { super::scaled_gather_avx512::scaled_group::<NEGATIVE, FROM_ZERO>(sums, rows) };
     }
     let _ = wide;

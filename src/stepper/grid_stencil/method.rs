@@ -79,6 +79,28 @@ pub trait RowMethod: Sync {
         false
     }
 
+    /// Stage 2 on a CPU with AVX2, in the stages' AVX2 build: [`RowMethod::spring_row`]'s terms
+    /// written with intrinsics, four springs per instruction. Returns false, having done
+    /// nothing, where the method has no such form (the default: the generic form compiled for
+    /// AVX2 runs) or the row is too short.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn spring_row_avx2(
+        &self,
+        _direction: usize,
+        _a: &StateRow,
+        _b: &StateRow,
+        _a_cols: std::ops::Range<usize>,
+        _b_first: usize,
+        _out: &mut [&mut [f64]],
+        _longest: Option<&mut f64>,
+    ) -> bool {
+        false
+    }
+
     /// Stage 4: the next state of particles `first..first + next_x.len()` (a row, or the rows
     /// of a block stepped whole) from their state (as [`RowMethod::adjust_row`] left it) and
     /// their sums (`sums() × 3` rows, sum-major then axis), all from column 0.

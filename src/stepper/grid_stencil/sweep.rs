@@ -284,7 +284,7 @@ impl<'a, K: RowMethod> Sweep<'a, K> {
             }
             clock.lap(CHECK);
         }
-        self.within &= wide.spring_rows(stencil, self.method, r, self.own.start, scratch, self.stretch2, wide.0);
+        self.within &= wide.spring_rows(stencil, self.method, r, self.own.start, scratch, self.stretch2, wide);
         clock.lap(SPRINGS);
     }
 
@@ -301,7 +301,7 @@ impl<'a, K: RowMethod> Sweep<'a, K> {
     ) {
         debug_assert!(self.own.contains(&r));
         let (wide, w) = (self.wide, self.stencil.width);
-        wide.gather_row::<K>(self.stencil, r, scratch, wide.0);
+        wide.gather_row::<K>(self.stencil, r, scratch, wide);
         clock.lap(GATHER);
         let (method, system, dt) = (self.method, self.system, self.dt);
         let state = scratch.state[r % RING].columns(0..w);

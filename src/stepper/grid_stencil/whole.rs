@@ -93,7 +93,7 @@ pub(super) fn whole_block_springs<K: RowMethod>(
         wide.load_block(method, system, state, first_row * w, dt, first, n, 0, &mut whole.state);
     }
     clock.lap(LOAD);
-    wide.spring_block(stencil, method, loaded.start..own.end, own.start, whole, wide.0);
+    wide.spring_block(stencil, method, loaded.start..own.end, own.start, whole, wide);
     clock.lap(SPRINGS);
     clock.add_to(&mut scratch.stage_ns);
     within
@@ -124,7 +124,7 @@ pub(super) fn whole_block_rows<K: RowMethod>(
     let halo = first_row.saturating_sub(MAX_ROW_OFFSET);
     let mut clock = StageClock::start(scratch.timing);
     let whole = scratch.whole.as_mut().expect("a block stepped whole has its scratch");
-    wide.gather_block::<K>(stencil, halo, rows.clone(), whole, wide.0);
+    wide.gather_block::<K>(stencil, halo, rows.clone(), whole, wide);
     clock.lap(GATHER);
     let own = (rows.start - halo) * w..(rows.end - halo) * w;
     if whole.keep {
@@ -174,7 +174,7 @@ pub(super) fn spring_block<K: RowMethod>(
     rows: Range<usize>,
     first_own: usize,
     whole: &mut WholeBlock,
-    wide: bool,
+    wide: Wide,
 ) {
     let (w, h) = (stencil.width, stencil.height);
     let (front, plane, planes) = (whole.front, whole.plane, whole.term_rows);
@@ -231,7 +231,7 @@ pub(super) fn gather_block<K: RowMethod>(
     halo: usize,
     own: Range<usize>,
     whole: &mut WholeBlock,
-    wide: bool,
+    wide: Wide,
 ) {
     let w = stencil.width;
     let n = own.len() * w;
