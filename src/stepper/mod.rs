@@ -36,6 +36,7 @@ pub(crate) mod learnt_kernels;
 mod learnt_superposed;
 pub mod registry;
 mod semi_implicit_euler;
+pub mod semi_implicit_fast;
 mod state_bounds;
 
 pub use diagnostics::{Profiled, StageTimes, StepDiagnostics};
@@ -53,6 +54,7 @@ pub use registry::{Assembly, Integrator, StepperInfo, STEPPERS};
 pub use semi_implicit_euler::{
     SemiImplicitEuler, SemiImplicitMethod, SimpleSemiImplicitEuler, AUTO_PER_SPRING_MAX_BYTES,
 };
+pub use semi_implicit_fast::{SemiImplicitFastEuler, SemiImplicitFastMethod};
 pub use state_bounds::StateBounds;
 
 use crate::error::Result;

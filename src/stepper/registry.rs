@@ -25,7 +25,7 @@
 
 use super::{
     ExplicitEuler, ImplicitEuler, ImplicitSettings, LearntAveraged, LearntSuperposed, SemiImplicitEuler,
-    SimpleSemiImplicitEuler, Stepper, Strategy,
+    SemiImplicitFastEuler, SimpleSemiImplicitEuler, Stepper, Strategy,
 };
 use crate::error::{Error, Result};
 use crate::spring_model::{LinearSpring, SpringModel};
@@ -166,7 +166,7 @@ impl serde::Serialize for StepperInfo {
 }
 
 /// Every stepper, in table order: the integrators, the learnt assemblies, then the variants.
-pub static STEPPERS: [StepperInfo; 8] = [
+pub static STEPPERS: [StepperInfo; 9] = [
     StepperInfo {
         name: "msm-semi-implicit",
         choice: Choice::Integrator("semi-implicit-euler"),
@@ -184,6 +184,12 @@ pub static STEPPERS: [StepperInfo; 8] = [
         choice: Choice::Integrator("implicit-euler"),
         description: "backward (implicit) Euler after Baraff & Witkin: one linear solve a step, stable at large steps",
         build: Build::Implicit(|settings| Box::new(ImplicitEuler::new(settings))),
+    },
+    StepperInfo {
+        name: "msm-semi-implicit-fast",
+        choice: Choice::Integrator("semi-implicit-euler-fast"),
+        description: "msm-semi-implicit with a fast spring formula (1/|d| by Newton steps, no division): a few ulps off the reference, opt-in",
+        build: Build::Physics(|| Box::new(SemiImplicitFastEuler::default())),
     },
     StepperInfo {
         name: "learnt-averaged",
@@ -331,6 +337,8 @@ impl Integrator {
     pub const EXPLICIT_EULER: Integrator = Integrator(&STEPPERS[1]);
     /// Backward (implicit) Euler after Baraff & Witkin.
     pub const IMPLICIT_EULER: Integrator = Integrator(&STEPPERS[2]);
+    /// Semi-implicit Euler with the fast spring formula ([`super::semi_implicit_fast`]).
+    pub const SEMI_IMPLICIT_EULER_FAST: Integrator = Integrator(&STEPPERS[3]);
 
     /// The stepper of this integrator.
     #[must_use]
@@ -345,9 +353,9 @@ impl Integrator {
 
 impl Assembly {
     /// The paper's: predictions with the particle's own velocity, averaged over its springs.
-    pub const AVERAGED: Assembly = Assembly(&STEPPERS[3]);
+    pub const AVERAGED: Assembly = Assembly(&STEPPERS[4]);
     /// The exact one: spring terms with relative velocities, summed like forces.
-    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[4]);
+    pub const SUPERPOSED: Assembly = Assembly(&STEPPERS[5]);
 
     /// The stepper of this assembly for `model`.
     ///
@@ -382,6 +390,7 @@ mod tests {
         assert_eq!(Integrator::SEMI_IMPLICIT_EULER.name(), "semi-implicit-euler");
         assert_eq!(Integrator::EXPLICIT_EULER.name(), "explicit-euler");
         assert_eq!(Integrator::IMPLICIT_EULER.name(), "implicit-euler");
+        assert_eq!(Integrator::SEMI_IMPLICIT_EULER_FAST.name(), "semi-implicit-euler-fast");
         assert_eq!(Assembly::AVERAGED.name(), "averaged");
         assert_eq!(Assembly::SUPERPOSED.name(), "superposed");
     }

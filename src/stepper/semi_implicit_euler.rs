@@ -27,10 +27,12 @@
 
 use super::engine::{FastStepper, StepMethod, Strategy};
 use super::grid_stencil::{self, Columns, ColumnsMut, GridStencil, RowMethod, StateRow};
-use super::kernels::{self, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK};
+use super::kernels::{
+    self, Neighbour, SpringClass, SpringClasses, SpringForces, StepLayout, PARTICLE_CHUNK, SPRING_CHUNK,
+};
 use super::Stepper;
 use crate::error::Result;
-use crate::system::System;
+use crate::system::{Springs, System};
 use glam::DVec3;
 
 /// The simple reference semi-implicit Euler: serial, one per-particle force buffer.
@@ -143,55 +145,89 @@ impl StepMethod for SemiImplicitMethod {
     }
 
     fn step_per_spring(&self, layout: &StepLayout, scratch: &mut ForceScratch, system: &mut System, dt: f64) {
-        {
-            let (x, v) = (&system.particles.position, &system.particles.velocity);
-            let springs = &system.springs;
-            let f = &mut scratch.spring_force;
-            kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
-                kernels::spring_pass(layout.isa, first, fx, fy, fz, springs, &layout.classes, x, v);
-            });
-        }
-        let gravity = system.gravity;
-        let adj = &system.adjacency;
-        let ps = &mut system.particles;
-        let (mass, inv_mass, ext) = (&ps.mass, &ps.inv_mass, &ps.external_force);
-        let force = &scratch.spring_force;
-        kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
-            for k in 0..xs.len() {
-                let p = first + k;
-                let w = inv_mass[p];
-                if w == 0.0 {
-                    continue;
-                }
-                let f = kernels::gather_signed(&layout.signed_spring[adj.range(p)], force);
-                (xs[k], vs[k]) = kernels::kick_drift(xs[k], vs[k], f, mass[p], w, ext[p], gravity, dt);
-            }
+        let isa = layout.isa;
+        step_per_spring_with(layout, scratch, system, dt, |first, fx, fy, fz, springs, classes, x, v| {
+            kernels::spring_pass(isa, first, fx, fy, fz, springs, classes, x, v);
         });
     }
 
     fn step_per_particle(&self, layout: &StepLayout, scratch: &mut ForceScratch, system: &mut System, dt: f64) {
-        let gravity = system.gravity;
-        let adj = &system.adjacency;
-        let ps = &system.particles;
-        let (x, v) = (&ps.position, &ps.velocity);
-        let (next_x, next_v) = (&mut scratch.next_position, &mut scratch.next_velocity);
-        kernels::for_each_chunk2(next_x, next_v, PARTICLE_CHUNK, |first, xs, vs| {
-            for k in 0..xs.len() {
-                let p = first + k;
-                let (xp, vp) = (x[p], v[p]);
-                let w = ps.inv_mass[p];
-                if w == 0.0 {
-                    (xs[k], vs[k]) = (xp, vp);
-                    continue;
-                }
-                let nb = &layout.neighbours[adj.range(p)];
-                let f = kernels::gather_twice(layout.isa, xp, vp, nb, x, v, &layout.classes.classes);
-                (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
-            }
+        let isa = layout.isa;
+        step_per_particle_with(layout, scratch, system, dt, |xp, vp, nb, x, v, classes| {
+            kernels::gather_twice(isa, xp, vp, nb, x, v, classes)
         });
-        std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
-        std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
     }
+}
+
+/// [`Strategy::PerSpring`] for a spring formula: `pass(first, fx, fy, fz, springs, classes,
+/// x, v)` writes the forces of springs `first..first + fx.len()` on their `i`; then each
+/// particle sums `±F[s]` in adjacency order and is kicked and drifted.
+#[inline(always)]
+pub(crate) fn step_per_spring_with(
+    layout: &StepLayout,
+    scratch: &mut ForceScratch,
+    system: &mut System,
+    dt: f64,
+    pass: impl Fn(usize, &mut [f64], &mut [f64], &mut [f64], &Springs, &SpringClasses, &[DVec3], &[DVec3]) + Sync,
+) {
+    {
+        let (x, v) = (&system.particles.position, &system.particles.velocity);
+        let springs = &system.springs;
+        let f = &mut scratch.spring_force;
+        kernels::for_each_chunk3(&mut f.x, &mut f.y, &mut f.z, SPRING_CHUNK, |first, fx, fy, fz| {
+            pass(first, fx, fy, fz, springs, &layout.classes, x, v);
+        });
+    }
+    let gravity = system.gravity;
+    let adj = &system.adjacency;
+    let ps = &mut system.particles;
+    let (mass, inv_mass, ext) = (&ps.mass, &ps.inv_mass, &ps.external_force);
+    let force = &scratch.spring_force;
+    kernels::for_each_chunk2(&mut ps.position, &mut ps.velocity, PARTICLE_CHUNK, |first, xs, vs| {
+        for k in 0..xs.len() {
+            let p = first + k;
+            let w = inv_mass[p];
+            if w == 0.0 {
+                continue;
+            }
+            let f = kernels::gather_signed(&layout.signed_spring[adj.range(p)], force);
+            (xs[k], vs[k]) = kernels::kick_drift(xs[k], vs[k], f, mass[p], w, ext[p], gravity, dt);
+        }
+    });
+}
+
+/// [`Strategy::PerParticle`] for a spring formula: `gather(x_p, v_p, neighbours, x, v,
+/// classes)` sums a particle's spring forces, each from its side, in adjacency order; then the
+/// particle is kicked and drifted into the next state.
+#[inline(always)]
+pub(crate) fn step_per_particle_with(
+    layout: &StepLayout,
+    scratch: &mut ForceScratch,
+    system: &mut System,
+    dt: f64,
+    gather: impl Fn(DVec3, DVec3, &[Neighbour], &[DVec3], &[DVec3], &[SpringClass]) -> DVec3 + Sync,
+) {
+    let gravity = system.gravity;
+    let adj = &system.adjacency;
+    let ps = &system.particles;
+    let (x, v) = (&ps.position, &ps.velocity);
+    let (next_x, next_v) = (&mut scratch.next_position, &mut scratch.next_velocity);
+    kernels::for_each_chunk2(next_x, next_v, PARTICLE_CHUNK, |first, xs, vs| {
+        for k in 0..xs.len() {
+            let p = first + k;
+            let (xp, vp) = (x[p], v[p]);
+            let w = ps.inv_mass[p];
+            if w == 0.0 {
+                (xs[k], vs[k]) = (xp, vp);
+                continue;
+            }
+            let nb = &layout.neighbours[adj.range(p)];
+            let f = gather(xp, vp, nb, x, v, &layout.classes.classes);
+            (xs[k], vs[k]) = kernels::kick_drift(xp, vp, f, ps.mass[p], w, ps.external_force[p], gravity, dt);
+        }
+    });
+    std::mem::swap(&mut system.particles.position, &mut scratch.next_position);
+    std::mem::swap(&mut system.particles.velocity, &mut scratch.next_velocity);
 }
 
 /// The reference as a [`RowMethod`]: one term per spring, its force
@@ -295,7 +331,16 @@ impl RowMethod for SpringForceRows {
 /// keeps its state.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn next_particle(g: DVec3, dt: f64, x: DVec3, v: DVec3, f: DVec3, m: f64, inv: f64, e: DVec3) -> (DVec3, DVec3) {
+pub(crate) fn next_particle(
+    g: DVec3,
+    dt: f64,
+    x: DVec3,
+    v: DVec3,
+    f: DVec3,
+    m: f64,
+    inv: f64,
+    e: DVec3,
+) -> (DVec3, DVec3) {
     let kick = dt * inv;
     let vx = v.x + kick * ((f.x + m * g.x) + e.x);
     let vy = v.y + kick * ((f.y + m * g.y) + e.y);

@@ -265,7 +265,8 @@ pub(super) fn spring_row<K: RowMethod>(
     }
     #[cfg(target_arch = "x86_64")]
     // SAFETY: `Wide::Avx2` only in the AVX2 build of the stage, on a CPU with it (`Wide`).
-    if wide.avx2() && unsafe { method.spring_row_avx2(direction, a, b, cols.clone(), b_first, out, longest.as_deref_mut()) }
+    if wide.avx2()
+        && unsafe { method.spring_row_avx2(direction, a, b, cols.clone(), b_first, out, longest.as_deref_mut()) }
     {
         return;
     }
