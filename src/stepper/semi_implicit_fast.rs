@@ -1,39 +1,44 @@
 //! Semi-implicit Euler with a fast spring formula: `msm-semi-implicit-fast`, opt-in.
 //!
 //! The reference spring force ([`crate::forces::spring_force`], Warp's arithmetic) takes one
-//! square root and one division per spring, `|d| = √s` and `1/|d|` with `s = d·d`. Both run on
-//! the divider, which does not pipeline: it bounds a cloth step. This stepper computes the
-//! same force with `r ≈ 1/√s` from multiplications only, and then `|d| = s·r`, `u = d·r`:
+//! square root and one division per spring in `f64`, `|d| = √s` and `1/|d|` with `s = d·d`.
+//! Both run on the divider, which does not pipeline. This stepper computes the same force with
+//! `r ≈ 1/√s` from an `f32` seed and two Newton steps in `f64`, and then `|d| = s·r`, `u = d·r`:
 //!
 //! ```text
-//! seed:    r₀ = from_bits(0x5FE6EB50C7B537A9 − (bits(s) >> 1))      (|r₀√s − 1| < 3.5 %)
-//! Newton:  r_{k+1} = r_k · (3/2 − (s/2 · r_k) · r_k),  k = 0 … 3
+//! seed:    r₀ = f64(1 / √f32(s))                    (f32 IEEE square root and division)
+//! Newton:  r_{k+1} = r_k · (3/2 − (s/2 · r_k) · r_k),  k = 0, 1
 //! ```
 //!
-//! The seed is the integer trick of the fast inverse square root with the `f64` constant:
-//! halving the exponent field halves `log₂ s`, the constant's mantissa bits fit the
-//! logarithm's curve (relative error below 3.42 %). Each Newton step squares the relative
-//! error `e` (to `≈ 3e²/2`): `3.4e-2 → 1.8e-3 → 4.6e-6 → 3.2e-11 → 1.5e-21`, so four steps reach
-//! the `f64` rounding of the operations themselves: `r` is within 2 ulp of `1/√s` and `|d|`
-//! within 3 ulp of `√s` (`tests/fast_formula.rs` checks, over a million random springs from
-//! `|d| = 1e-150` to `1e150`, that the force is within a few ulps of the exact formula's on
-//! the scale of its terms, `k|d| + k L + |c w|`). Where `s` is not a normal number (zero,
-//! subnormal, infinite or NaN, where the seed trick does not hold) the exact `√s` and `1/√s`
-//! are used, per lane, so such springs give the reference's bits.
+//! The seed's relative error is at most about `1.5 · 2⁻²⁴ ≈ 1e-7` (the rounding of `s` to
+//! `f32`, of its square root and of the division). Each Newton step takes a relative error `e`
+//! to about `3e²/2`: `1e-7 → 1.5e-14 → 3e-28`, so two steps reach the rounding of the `f64`
+//! operations themselves. `tests/fast_formula.rs` checks over a million values of `s` from
+//! `1e-300` to `1e300` that `r` and `|d|` are within 3 ulps of the reference's `1/√s` and `√s`
+//! (themselves rounded twice and once), and over a million random springs (`|d|` from `1e-150`
+//! to `1e150` m, a tenth with the rest length equal to the length) that the force is within
+//! 8 ulps (6 seen) of the exact formula's on the scale of its terms, `k|d| + kL + c|v_i − v_j|`
+//! (the scale against which the cancellations in `|d| − L` and in the closing speed are
+//! measured). Where `s` is not a normal `f32` (`|d|` below about `1.1e-19` or above
+//! `1.8e19` m, zero, infinite or NaN) the reference's `√s` and `1/√s` are used, per lane, so
+//! such springs give the reference's bits.
+//!
+//! The divider's work per spring is then two `f32` operations, four lanes to an SSE register,
+//! instead of two `f64` ones: the rest is multiplications and additions, which pipeline.
 //!
 //! **Why it is opt-in.** The result is not the reference's bits (a few ulps per spring), so
 //! it does not reproduce Warp's trajectories bit for bit, or `msm-semi-implicit`'s; over a
-//! run the difference grows as any rounding difference does in a chaotic cloth. It is
-//! deterministic: the seed is integer arithmetic and every step a rounded multiplication or
-//! subtraction (nothing fused), so it gives the same bits on every instruction set (plain,
-//! AVX2, AVX-512F), CPU, strategy and thread count. A seed from the CPU's approximate
-//! reciprocal square roots (`rsqrtps`, `vrsqrt14pd`) would save a Newton step but differs
-//! between instruction sets and between Intel and AMD, and with it the last bit of `r`.
+//! run the difference grows as any rounding difference does in a cloth (`tests/fast_formula.rs`
+//! bounds it on a moving cloth over 400 steps). It is deterministic: the seed is IEEE `f32`
+//! arithmetic, correctly rounded on every CPU, and every other operation a rounded `f64`
+//! multiplication or subtraction (nothing fused), so it gives the same bits on every
+//! instruction set (plain, AVX2, AVX-512F), CPU, strategy and thread count. A seed from the
+//! CPU's approximate reciprocal square roots (`rsqrtps`, `vrsqrt14pd`) would differ between
+//! instruction sets and between Intel and AMD, and with it the last bits of `r`.
 //!
-//! The stencil's spring rows evaluate chunks of eight springs: the differences and `s`, then
-//! `r` and `|d|` for every lane (vectorised: integer shift and subtraction, then twelve
-//! multiplications and four subtractions a lane), then, only when a lane's `s` is not normal,
-//! the exact lengths of those lanes, then the force. The stages' baseline, AVX2 and AVX-512F
+//! The stencil's spring rows evaluate blocks of sixteen springs: the differences and `s`, then
+//! `r` and `|d|` of every lane (vectorised), then, only when a lane's `s` is out of range, the
+//! exact lengths of those lanes, then the force. The stages' baseline, AVX2 and AVX-512F
 //! builds compile this one code. Per spring and per particle, the same formula runs one
 //! spring at a time.
 
@@ -288,9 +293,9 @@ impl RowMethod for FastForceRows {
     }
 }
 
-/// Springs whose lengths one pass of [`fast_force_row`] computes together: the Newton steps
-/// of one lane are a chain of sixteen dependent operations (some 50 cycles), so eight AVX2
-/// registers' worth are in flight at once, enough to keep the multipliers busy.
+/// Springs whose lengths one pass of [`fast_force_row`] computes together: the seed and Newton
+/// steps of one lane are a chain of some forty cycles, so four AVX2 registers' worth are in
+/// flight at once.
 const LENGTH_BLOCK: usize = 2 * CHUNK;
 
 /// Stage 2 of the fast formula: the forces of the springs `a[c] → b[b_first + c]` (`c` in
@@ -352,13 +357,16 @@ fn max_skipping_nan(m: f64, s: f64) -> f64 {
     }
 }
 
+/// Three rows, one per axis.
+type Axes<'a> = [&'a [f64]; 3];
+
 /// Columns `c0..c0 + L` of [`fast_force_row`]: the differences and `s` of every lane, then
 /// `r` and `|d|` of every lane, then the exact lengths of the lanes whose `s` is not normal
 /// (none, nearly always), then the forces. Returns the largest `s` with `LONGEST`.
 #[inline(always)]
 fn fast_lanes<const L: usize, const LONGEST: bool>(
     class: SpringClass,
-    ([xa, xb], [va, vb]): ([[&[f64]; 3]; 2], [[&[f64]; 3]; 2]),
+    ([xa, xb], [va, vb]): ([Axes<'_>; 2], [Axes<'_>; 2]),
     out: &mut [&mut [f64]; 3],
     c0: usize,
 ) -> f64 {
@@ -417,6 +425,7 @@ mod tests {
     /// The chunked row gives the one-spring formula's bits, lane for lane, including lanes
     /// whose `s` is zero, subnormal or infinite among normal ones.
     #[test]
+    #[allow(clippy::needless_range_loop)] // columns index several rows
     fn the_chunked_row_is_the_formula_per_spring() {
         let n = 21;
         let mut a = StateRow::default();

@@ -82,7 +82,8 @@ pub(super) fn gather_row<K: RowMethod>(stencil: &GridStencil, r: usize, scratch:
             }
             let (springs, zeros) = (&scratch.springs, &scratch.zeros[..w]);
             let row = |k: usize| if starts[k] == ZERO_ROW { zeros } else { &springs[starts[k]..][..w] };
-            let t: [&[f64]; GATHER_GROUP] = std::array::from_fn(row);
+            // Written out rather than `array::from_fn`, which LLVM does not always inline here.
+            let t: [&[f64]; GATHER_GROUP] = [row(0), row(1), row(2), row(3), row(4), row(5)];
             sum_entries(sum, &t, &signs, g == 0);
         }
     }
@@ -252,6 +253,7 @@ pub(super) fn sum_group_signed<const FROM_ZERO: bool>(
 
 /// Entries summed per pass of [`gather_row`].
 pub(super) const GATHER_GROUP: usize = 6;
+const _: () = assert!(GATHER_GROUP == 6, "six rows written out in gather_row");
 
 /// Entries summed per pass for scaled terms: every entry of the built-in cloths' order at once,
 /// so that a row's sums are set up and written once.
