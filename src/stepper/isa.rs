@@ -16,9 +16,9 @@ use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 /// The widest instruction set a stepper's kernels may use: all give the same bits.
 ///
 /// The per-spring and per-particle kernels (`kernels.rs`, `learnt_kernels.rs`) have
-/// a plain and an AVX2 form; the grid stencil's stages ([`super::grid_stencil`]) also have
-/// AVX-512F builds, which run where the stepper's `Isa` is not [`Isa::Plain`] and the CPU has
-/// AVX-512F.
+/// a plain and an AVX2 form; the grid stencil's stages ([`super::grid_stencil`]) have a
+/// baseline, an AVX2 and an AVX-512F build: where the stepper's `Isa` is not [`Isa::Plain`],
+/// the AVX-512F one on a CPU with AVX-512F (and [`limit`] allowing it), else the AVX2 one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
 pub enum Isa {
     /// Plain scalar Rust (what the compiler vectorises for the baseline target).

@@ -78,7 +78,7 @@
 //! | `timing.rs` | [`StageTimes`] and the clock of a block's stages |
 //! | `sweep.rs` | one block's step row by row, and two steps at a time (lead and trail sweeps) |
 //! | `whole.rs` | one block's step whole: each stage once over all its rows |
-//! | `stages.rs` | the stages' baseline and AVX-512F builds and the dispatch between them; the row stages |
+//! | `stages.rs` | the stages' baseline, AVX2 and AVX-512F builds and the dispatch between them; the row stages |
 //! | `gather.rs` | stage 3, the per-particle sums |
 //! | `bounds.rs` | the divergence checks of [`StencilRunner::steps_within`] on rows |
 //! | `*_avx512.rs` | the stages' AVX-512F kernels written with intrinsics (load, springs, scaled gather) |
