@@ -461,7 +461,9 @@ mod tests {
             let (xa, xb) = (at(&a.x, 1 + c), at(&b.x, 3 + c));
             let f = fast_spring_force(xa, xb, at(&a.v, 1 + c), at(&b.v, 3 + c), 0.1, 300.0, 2.0);
             let got = [out[0][c], out[1][c], out[2][c]];
-            assert_eq!(got.map(f64::to_bits), f.to_array().map(f64::to_bits), "column {c}: {got:?} against {f}");
+            // A NaN's sign and payload mean nothing (coincident ends): NaN against NaN.
+            let same = |x: f64, y: f64| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan());
+            assert!(got.iter().zip(f.to_array()).all(|(&x, y)| same(x, y)), "column {c}: {got:?} against {f}");
             let s = (xa - xb).length_squared();
             most = if s > most { s } else { most };
         }
