@@ -161,7 +161,9 @@ fn calibrated_cloth_reaches_its_target_within_2_percent() {
 fn stability_rows_cover_the_grid_and_superposed_matches_semi_implicit() {
     let rows = read_csv("stability.csv", &ST);
     let small = ReproduceConfig::small();
-    assert_eq!(rows.len(), 5 * small.stability.k_count * small.stability.dts.len());
+    // One row per stepper the command line chooses (the registry's), k and Δt.
+    let steppers = regcloth::stepper::registry::chosen().count();
+    assert_eq!(rows.len(), steppers * small.stability.k_count * small.stability.dts.len());
     let key = |r: &HashMap<String, String>| (r["k"].clone(), r["dt"].clone());
     for r in rows.iter().filter(|r| r["method"] == "learnt-superposed") {
         let sie = rows.iter().find(|q| q["method"] == "msm-semi-implicit" && key(q) == key(r)).unwrap();
