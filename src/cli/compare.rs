@@ -37,8 +37,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
     let model = load_model(&args.model, &system, spec.dt)?;
     let frames = args.frames.unwrap_or_else(|| spec.frames.max(1000usize.div_ceil(spec.substeps)));
+    // Both runs are kept in memory: their size is bounded before they start.
+    args.scene.check_frames(frames, system.len(), 2)?;
     // Frame 0, the initial state, and one per frame run.
-    args.export.check(Some(frames + 1), 2)?;
+    args.export.check(Some(frames + 1), 2, args.scene.allow_large)?;
     let mut progress = Progress::new("compare", frames as u64);
     let result = compare_runs(
         &system,

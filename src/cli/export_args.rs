@@ -4,10 +4,11 @@
 use crate::cli::progress::Progress;
 use anyhow::Context;
 use regcloth::export::gif::{sample_frames, AnimationSettings};
-use regcloth::export::render::{render_panels, save_png, Panel, RenderSettings};
+use regcloth::export::render::{encode_png, render_panels, Panel, RenderSettings};
 use regcloth::export::scalars::{range, ColorBy};
 use regcloth::export::viewer::ViewerSettings;
 use regcloth::export::{gif, glb, obj, viewer};
+use regcloth::io::Staging;
 use regcloth::Trajectory;
 use std::path::PathBuf;
 
@@ -32,14 +33,15 @@ pub struct ExportArgs {
     /// Write a self-contained HTML viewer (WebGL, no network needed).
     #[arg(long, value_name = "FILE.html")]
     pub html: Option<PathBuf>,
-    /// Playback rate of GIF/GLB/HTML and OBJ sampling, frames per second; long runs are
-    /// sampled to play at real time.
+    /// Playback rate of GIF/GLB/HTML and OBJ sampling, frames per second (0 < FPS <= 100);
+    /// long runs are sampled to play at real time.
     #[arg(long, default_value_t = 30.0, value_name = "FPS")]
     pub fps: f64,
     /// Most frames kept in a GIF, GLB, OBJ sequence or viewer (sampled evenly beyond it).
     #[arg(long, default_value_t = 300, value_name = "N")]
     pub max_frames: usize,
-    /// Picture size of PNG and GIF, pixels.
+    /// Picture size of PNG and GIF, pixels: width and height 16-4096 (up to 8192 with
+    /// --allow-large).
     #[arg(long, default_value = "800x600", value_name = "WxH", value_parser = parse_size)]
     pub size: (u32, u32),
     /// Colour by none, stretch, speed or distance (default: distance for two runs, else none).
@@ -50,14 +52,52 @@ pub struct ExportArgs {
     pub camera: (f64, f64),
 }
 
+/// Largest width or height of a picture without `--allow-large`, pixels.
+pub const SIZE_LIMIT: u32 = 4096;
+/// Largest width or height of a picture with `--allow-large`, pixels.
+pub const SIZE_LIMIT_LARGE: u32 = 8192;
+/// Highest playback rate of every command's `--fps`, frames per second.
+pub const FPS_LIMIT: f64 = 100.0;
+
 /// Parses `WxH`.
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("invalid --size '{s}': expected WxH, e.g. 800x600"))?;
-    let p = |v: &str| v.trim().parse::<u32>().ok().filter(|v| (16..=8192).contains(v));
+    let p = |v: &str| v.trim().parse::<u32>().ok().filter(|v| (16..=SIZE_LIMIT_LARGE).contains(v));
     match (p(w), p(h)) {
         (Some(w), Some(h)) => Ok((w, h)),
-        _ => Err(format!("invalid --size '{s}': width and height must be integers in 16..=8192")),
+        _ => Err(format!(
+            "invalid --size '{s}': width and height must be integers in 16..={SIZE_LIMIT} \
+             (up to {SIZE_LIMIT_LARGE} with --allow-large)"
+        )),
     }
+}
+
+/// Checks an `--fps` value: the same bounds in every command.
+pub fn check_fps(fps: f64) -> anyhow::Result<()> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= FPS_LIMIT) {
+        anyhow::bail!("invalid --fps {fps}: must be in (0, {FPS_LIMIT}] frames per second");
+    }
+    Ok(())
+}
+
+/// An output that was staged: the line printed once every output is in place, and for an OBJ
+/// sequence its folder and files (older frames beyond them are removed after the commit).
+pub struct Staged {
+    line: String,
+    obj: Option<(PathBuf, Vec<PathBuf>)>,
+}
+
+/// Prints the lines of outputs committed, and removes the stale frames of OBJ folders.
+pub fn report(staged: Vec<Staged>) -> anyhow::Result<()> {
+    for s in staged {
+        if let Some((dir, files)) = &s.obj {
+            obj::remove_stale_frames(dir, files)?;
+        }
+        if !s.line.is_empty() {
+            out!("{}", s.line);
+        }
+    }
+    Ok(())
 }
 
 fn parse_color_by(s: &str) -> Result<ColorBy, String> {
@@ -107,13 +147,23 @@ impl ExportArgs {
 
     /// Checks the settings and every output path for `runs` runs of `frames` frames each at
     /// most (`None`: not known yet), so that a bad flag fails before a run, not after it and
-    /// after some of the outputs were written.
-    pub fn check(&self, frames: Option<usize>, runs: usize) -> anyhow::Result<()> {
+    /// after some of the outputs were written. Pictures larger than [`SIZE_LIMIT`] need
+    /// `allow_large` (`--allow-large`).
+    pub fn check(&self, frames: Option<usize>, runs: usize, allow_large: bool) -> anyhow::Result<()> {
         if !self.any() {
             return Ok(());
         }
+        check_fps(self.fps)?;
         AnimationSettings { fps: self.fps, max_frames: self.max_frames }.validate()?;
         self.render_settings().validate()?;
+        let (w, h) = self.size;
+        if !allow_large && (w > SIZE_LIMIT || h > SIZE_LIMIT) {
+            anyhow::bail!(
+                "invalid --size {w}x{h}: larger than {SIZE_LIMIT}x{SIZE_LIMIT} pixels (about {} MB while drawing); \
+                 add --allow-large to draw it anyway",
+                (u64::from(w) * u64::from(h) * 12) >> 20
+            );
+        }
         if let (Some(f), Some(n)) = (self.png_frame, frames) {
             if f >= n {
                 anyhow::bail!("invalid --png-frame {f}: the run has {n} frames (0..={})", n.saturating_sub(1));
@@ -124,22 +174,29 @@ impl ExportArgs {
         }
         for (flag, path) in [("--png", &self.png), ("--gif", &self.gif), ("--glb", &self.glb), ("--html", &self.html)] {
             if let Some(path) = path {
-                regcloth::io::output_target(path).with_context(|| flag.to_string())?;
+                regcloth::io::check_output(path).with_context(|| flag.to_string())?;
             }
         }
         if let Some(dir) = &self.obj {
-            if dir.exists() && !dir.is_dir() {
-                anyhow::bail!("invalid --obj {}: not a directory", dir.display());
-            }
+            regcloth::io::check_output_dir(dir).context("--obj")?;
         }
         Ok(())
     }
 
-    /// Writes every output asked for, of one run or two side by side (`(label, run)`), and prints
-    /// one line per output.
+    /// Writes every output asked for, all or nothing, and prints one line per output.
     pub fn write(&self, runs: &[(&str, &Trajectory)]) -> anyhow::Result<()> {
+        let mut staging = regcloth::io::Staging::empty();
+        let staged = self.stage(runs, &mut staging)?;
+        staging.commit()?;
+        report(staged)
+    }
+
+    /// Stages every output asked for, of one run or two side by side (`(label, run)`), in
+    /// `staging`: nothing appears before its commit. Returns what [`report`] prints after it.
+    pub fn stage(&self, runs: &[(&str, &Trajectory)], staging: &mut Staging) -> anyhow::Result<Vec<Staged>> {
+        let mut done = Vec::new();
         if !self.any() {
-            return Ok(());
+            return Ok(done);
         }
         if runs.is_empty() || runs.len() > 2 {
             anyhow::bail!("export needs one run, or two to show side by side (got {})", runs.len());
@@ -193,8 +250,11 @@ impl ExportArgs {
                 })
                 .collect();
             let img = render_panels(&render, &panels)?;
-            save_png(path, &img).with_context(|| format!("writing --png {}", path.display()))?;
-            out!("png              {}", path.display());
+            let bytes = encode_png(&img)?;
+            staging
+                .stage_file(path, |w| w.write_all(&bytes))
+                .with_context(|| format!("writing --png {}", path.display()))?;
+            done.push(Staged { line: format!("png              {}", path.display()), obj: None });
         }
         if let Some(path) = &self.gif {
             let mut progress: Option<Progress> = None;
@@ -204,13 +264,15 @@ impl ExportArgs {
             if let Some(p) = progress {
                 p.finish();
             }
-            regcloth::io::write_bytes_atomic(path, &bytes)
+            staging
+                .stage_file(path, |w| w.write_all(&bytes))
                 .with_context(|| format!("writing --gif {}", path.display()))?;
             let shown = gif::frame_interval(&frames, dt, self.fps);
-            out!("gif              {} ({} frames, {:.3} s each)", path.display(), frames.len(), shown);
+            let line = format!("gif              {} ({} frames, {:.3} s each)", path.display(), frames.len(), shown);
+            done.push(Staged { line, obj: None });
         }
         if let Some(dir) = &self.obj {
-            let mut written = 0;
+            let mut files = Vec::new();
             let mut names: Vec<String> = runs.iter().map(|(l, _)| obj::sanitize(l)).collect();
             if names.len() == 2 && names[0] == names[1] {
                 names[1].push_str("-2");
@@ -218,22 +280,34 @@ impl ExportArgs {
             for ((label, t), name) in runs.iter().zip(&names) {
                 let sub = if runs.len() == 2 { dir.join(name) } else { dir.clone() };
                 let own: Vec<usize> = frames.iter().map(|&f| f.min(t.frames() - 1)).collect();
-                written += obj::write_obj_sequence(&sub, t, label, &own)?.len();
+                let paths = obj::stage_obj_sequence(staging, &sub, t, label, &own)?;
+                if runs.len() == 2 {
+                    done.push(Staged { line: String::new(), obj: Some((sub, paths.clone())) });
+                }
+                files.extend(paths);
             }
-            out!("obj              {} ({written} files)", dir.display());
+            let line = format!("obj              {} ({} files)", dir.display(), files.len());
+            let obj = if runs.len() == 2 { None } else { Some((dir.clone(), files)) };
+            done.push(Staged { line, obj });
         }
         if let Some(path) = &self.glb {
-            glb::write_glb(path, runs, &frames, self.fps)
+            let bytes = glb::glb_bytes(runs, &frames, self.fps)?;
+            staging
+                .stage_file(path, |w| w.write_all(&bytes))
                 .with_context(|| format!("writing --glb {}", path.display()))?;
-            out!("glb              {} ({} frames as morph targets)", path.display(), frames.len());
+            let line = format!("glb              {} ({} frames as morph targets)", path.display(), frames.len());
+            done.push(Staged { line, obj: None });
         }
         if let Some(path) = &self.html {
             let title = runs.iter().map(|(l, _)| *l).collect::<Vec<_>>().join(" | ");
             let settings = ViewerSettings { title, fps: self.fps, max_frames: self.max_frames };
-            viewer::write_html(path, &settings, runs).with_context(|| format!("writing --html {}", path.display()))?;
-            out!("html             {}", path.display());
+            let page = viewer::html(&settings, runs)?;
+            staging
+                .stage_file(path, |w| w.write_all(page.as_bytes()))
+                .with_context(|| format!("writing --html {}", path.display()))?;
+            done.push(Staged { line: format!("html             {}", path.display()), obj: None });
         }
-        Ok(())
+        Ok(done)
     }
 }
 

@@ -58,6 +58,9 @@ pub struct Args {
 pub fn per_stiffness_path(out: &Path, k: f64) -> PathBuf {
     let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let ext = out.extension().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    // A stiffness whose plain form is long (1e308 has 309 digits) is named in exponent form.
+    let plain = format!("{k}");
+    let k = if plain.len() > 12 { format!("{k:e}") } else { plain };
     out.with_file_name(format!("{stem}_k{k}.{ext}"))
 }
 

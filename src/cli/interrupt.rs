@@ -1,8 +1,8 @@
-//! Ctrl-C and SIGTERM during a long write: stop between frames, so that the atomic writer
-//! removes its temporary file, instead of dying with the half-written file left behind.
+//! Ctrl-C and SIGTERM during a run: stop between chunks of steps, so that the staged outputs
+//! are removed, instead of dying with half-written temporary files left behind.
 //!
-//! The handlers are installed only while an [`InterruptWatch`] lives (the frame loop of
-//! `simulate --out`); elsewhere the signals keep their default action, so every other command
+//! The handlers are installed only while an [`InterruptWatch`] lives (the run of `simulate`);
+//! elsewhere the signals keep their default action, so every other command
 //! still stops at once.
 
 use std::sync::atomic::{AtomicI32, Ordering::Relaxed};
@@ -61,7 +61,7 @@ impl Drop for InterruptWatch {
 /// The error of a run stopped by a signal; the process exits with `128 + signal`, the shell's
 /// convention.
 #[derive(Debug, Clone, Copy, thiserror::Error)]
-#[error("interrupted by signal {signal}: stopped between frames; no output file was written")]
+#[error("interrupted by signal {signal}: stopped between steps; no output file was written")]
 pub struct Interrupted {
     /// The signal number (2 for SIGINT, 15 for SIGTERM).
     pub signal: i32,

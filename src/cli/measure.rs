@@ -50,6 +50,28 @@ fn flag_error(err: regcloth::Error) -> anyhow::Error {
     }
 }
 
+/// Most steps of the free run that must stay within the divergence guard before a stiffness
+/// is measured.
+const STABILITY_STEPS: u64 = 10_000;
+
+/// Refuses settings under which the scene's own run diverges: the steady state of an unstable
+/// step is a fixed point no run reaches, and the stiffness read from it means nothing.
+fn check_stable(
+    stepper_args: &StepperArgs,
+    spec: &regcloth::scene::SceneSpec,
+    system: &regcloth::System,
+) -> anyhow::Result<()> {
+    let stepper = stepper_args.stepper(system, spec.dt)?;
+    let mut sim = regcloth::Simulation::new(system.clone(), stepper, spec.dt)?;
+    let steps = (spec.frames as u64).saturating_mul(spec.substeps as u64).clamp(1, STABILITY_STEPS);
+    sim.run(steps).map_err(|e| {
+        anyhow::anyhow!(
+            "cannot measure a stiffness: the scene's own run diverges with these settings ({e}); \
+             lower --dt or the stiffness"
+        )
+    })
+}
+
 /// Runs `regcloth measure`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
@@ -66,11 +88,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut stepper = args.stepper.stepper(&system, spec.dt)?;
     let context = format!("{} with {}", spec.name, stepper.name());
     check_settle(&system, settings.settle).map_err(|e| flag_error(e).context(context.clone()))?;
+    check_stable(&args.stepper, &spec, &system).map_err(|e| e.context(context.clone()))?;
     // One force at a time, so that an error names the force it happened at.
     let mut stiffness = Vec::with_capacity(settings.forces.len());
     for &force in &settings.forces {
         let k = measure_at(&system, stepper.as_mut(), spec.dt, force, &settings)
             .map_err(|e| flag_error(e).context(format!("{context} at F = {force} N")))?;
+        if !(k.is_finite() && k > 0.0) {
+            anyhow::bail!(
+                "{context} at F = {force} N: cannot measure a stiffness: the steady state gives k = {k:.6e} N/m, \
+                 not a positive stiffness (the step's stiffness response is unstable or reversed at these settings)"
+            );
+        }
         stiffness.push(k);
     }
     let (mean, std) = mean_std(&stiffness);

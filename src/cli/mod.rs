@@ -1,7 +1,7 @@
 //! Command-line interface. Each subcommand lives in its own file with its `Args` and `run`.
 //!
 //! Exit codes: 0 success, 1 error, 2 invalid command line (clap), 3 the simulation diverged,
-//! 128 + the signal for a `simulate --out` stopped by SIGINT or SIGTERM.
+//! 128 + the signal for a `simulate` stopped by SIGINT or SIGTERM.
 
 /// `println!` that returns an error instead of panicking when standard output cannot be
 /// written (a full disk, a closed file): `out!("...")` in a function that returns

@@ -18,6 +18,9 @@ pub struct Args {
     source: SourceArgs,
     #[command(flatten)]
     export: ExportArgs,
+    /// Allow pictures larger than the --size limit.
+    #[arg(long)]
+    allow_large: bool,
 }
 
 /// How to read saved trajectories: shared by `render` and `view`.
@@ -83,13 +86,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !args.export.any() {
         anyhow::bail!("nothing to do: give at least one of --png, --gif, --obj, --glb, --html");
     }
+    args.export.check(None, 1 + usize::from(args.compare.is_some()), args.allow_large)?;
     let mut paths = vec![args.trajectory.as_path()];
     if let Some(c) = &args.compare {
         paths.push(c);
     }
     let runs = args.source.load(&paths)?;
     let longest = runs.iter().map(|(_, t)| t.frames()).max();
-    args.export.check(longest, runs.len())?;
+    args.export.check(longest, runs.len(), args.allow_large)?;
     let refs: Vec<(&str, &Trajectory)> = runs.iter().map(|(l, t)| (l.as_str(), t)).collect();
     args.export.write(&refs)
 }

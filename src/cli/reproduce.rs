@@ -38,6 +38,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(list) => Part::parse_list(list)?,
         None => Part::ALL.to_vec(),
     };
+    regcloth::io::check_output_dir(&args.out).map_err(|e| anyhow::Error::from(e).context("--out"))?;
     let summary = run_with_progress(&cfg, &parts, &args.out)?;
     print_summary(&args.out, &summary)
 }

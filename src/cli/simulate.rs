@@ -1,14 +1,16 @@
 //! `regcloth simulate SCENE`: run a scene and print a summary.
 //!
 //! With `--out FILE.csv` the trajectory is streamed, frame by frame, into a temporary file
-//! beside `FILE.csv` that is renamed into place only when the run completes: a diverged or
-//! failed run leaves no file (and an existing file untouched).
+//! beside `FILE.csv`. Every output (the CSV and the pictures, meshes and viewer) is staged
+//! ([`regcloth::io::Staging`]) and renamed into place together only when all of them were
+//! written: a diverged, failed or interrupted run leaves none of them (and existing files
+//! untouched). SIGINT and SIGTERM are honoured between chunks of steps, within a frame.
 
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
 use crate::cli::stepper_args::{SolverArgs, StepperArgs};
 use regcloth::trajectory::{write_csv_frame, write_csv_header};
-use regcloth::{DivergenceGuard, Simulation};
+use regcloth::{DivergenceGuard, Simulation, Trajectory};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -84,51 +86,110 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
     let guard = args.guard()?;
     let frames = frames_of(&args, &spec)?;
+    args.scene.check_frames(frames, system.len(), usize::from(args.export.any()))?;
     // Every output is checked before the run, not after it.
-    args.export.check(Some(frames + 1), 1)?;
+    args.export.check(Some(frames + 1), 1, args.scene.allow_large)?;
     if let Some(path) = &args.out {
-        anyhow::Context::context(regcloth::io::output_target(path), "--out")?;
+        anyhow::Context::context(regcloth::io::check_output(path), "--out")?;
     }
     let stepper = args.solver.stepper(&args.stepper, &system, spec.dt)?;
     let mut sim = Simulation::new(system, stepper, spec.dt)?;
     sim.guard = guard;
+    // Every output is staged and renamed into place together at the end: a failed or
+    // interrupted run leaves none of them (and the files they would replace untouched).
+    let mut staging = regcloth::io::Staging::empty();
+    let watch = crate::cli::interrupt::InterruptWatch::install();
     let mut progress = Progress::new("simulate", frames as u64);
     let start = Instant::now();
     let mut stepping = Duration::ZERO;
     let stepper_name = sim.stepper_name();
     let context = || format!("{} with {}", spec.name, stepper_name);
-    let mut recorded = None;
+    let mut run = Run { sim: &mut sim, watch: &watch, stepping: &mut stepping, context: &context };
     let result = match &args.out {
-        _ if args.export.any() => {
-            // Exporters need every frame: record in memory, then write the CSV atomically.
-            let t = Instant::now();
-            let result = sim.record(frames, spec.substeps, |f| progress.set(f as u64));
-            stepping += t.elapsed();
-            result.map(|trajectory| recorded = Some(trajectory)).map_err(|e| anyhow::Error::from(e).context(context()))
-        }
-        None => {
-            let t = Instant::now();
-            let result = sim.run_frames(frames, spec.substeps, |f| progress.set(f as u64));
-            stepping += t.elapsed();
-            result.map_err(|e| anyhow::Error::from(e).context(context()))
-        }
-        Some(path) => stream_csv(&mut sim, path, (frames, spec.substeps), &mut stepping, &mut progress, &context),
+        _ if args.export.any() => record(&mut run, frames, spec.substeps, &mut progress).and_then(|trajectory| {
+            if let Some(path) = &args.out {
+                staging.stage_file(path, |w| trajectory.write_csv(w))?;
+            }
+            Ok(Some(trajectory))
+        }),
+        None => (1..=frames)
+            .try_for_each(|f| {
+                run.frame(spec.substeps)?;
+                progress.set(f as u64);
+                Ok(())
+            })
+            .map(|()| None),
+        Some(path) => stream_csv(&mut run, &mut staging, path, (frames, spec.substeps), &mut progress).map(|()| None),
     };
-    if let Err(e) = result {
-        progress.finish();
-        return Err(e);
-    }
-    if let (Some(path), Some(trajectory)) = (&args.out, &recorded) {
-        trajectory.save_csv(path)?;
-    }
-    let wall = start.elapsed();
     progress.finish();
-    print_summary(&args, &spec, &sim, frames, wall, stepping)?;
-    if let Some(trajectory) = &recorded {
-        args.export.write(&[(spec.name.as_str(), trajectory)])?;
+    let recorded = result?;
+    let wall = start.elapsed();
+    let staged = match &recorded {
+        Some(trajectory) => args.export.stage(&[(spec.name.as_str(), trajectory)], &mut staging)?,
+        None => Vec::new(),
+    };
+    if let Some(interrupted) = watch.received() {
+        return Err(interrupted.into());
     }
+    staging.commit()?;
+    drop(watch);
+    print_summary(&args, &spec, &sim, frames, wall, stepping)?;
+    crate::cli::export_args::report(staged)?;
     let report = sim.stepper_mut().as_profiled().and_then(|p| p.solve_report());
     check_solves(report, args.solver.strict)
+}
+
+/// Most particle-steps handed to the stepper in one call: between two calls the run looks for
+/// SIGINT and SIGTERM, so that a frame of very many substeps still stops within a fraction of
+/// a second. Frames of fewer steps than this run in one call, as before; splitting a frame's
+/// steps does not change their bits ([`Simulation::run`] gives those of single steps).
+const STEPS_BETWEEN_CHECKS: usize = 1 << 22;
+
+/// A running simulation with what it reports to: the signal watch, the stepping time and the
+/// name of the run for its errors.
+struct Run<'a> {
+    sim: &'a mut Simulation,
+    watch: &'a crate::cli::interrupt::InterruptWatch,
+    stepping: &'a mut Duration,
+    context: &'a dyn Fn() -> String,
+}
+
+impl Run<'_> {
+    /// One frame of `substeps` steps, in chunks of at most [`STEPS_BETWEEN_CHECKS`]
+    /// particle-steps, stopping with [`Interrupted`](crate::cli::interrupt::Interrupted)
+    /// between two chunks after a signal.
+    fn frame(&mut self, substeps: usize) -> anyhow::Result<()> {
+        let chunk = (STEPS_BETWEEN_CHECKS / self.sim.system.len().max(1)).max(1) as u64;
+        let mut left = substeps as u64;
+        loop {
+            if let Some(interrupted) = self.watch.received() {
+                return Err(interrupted.into());
+            }
+            if left == 0 {
+                return Ok(());
+            }
+            let n = left.min(chunk);
+            let t = Instant::now();
+            let r = self.sim.run(n);
+            *self.stepping += t.elapsed();
+            r.map_err(|e| anyhow::Error::from(e).context((self.context)()))?;
+            left -= n;
+        }
+    }
+}
+
+/// Records frame 0, then `frames` frames of `substeps` steps.
+fn record(run: &mut Run<'_>, frames: usize, substeps: usize, progress: &mut Progress) -> anyhow::Result<Trajectory> {
+    let sim = &mut *run.sim;
+    let mut traj = Trajectory::new(sim.system.topology, sim.dt() * substeps as f64);
+    let _ = traj.positions.try_reserve(frames.saturating_add(1).saturating_mul(sim.system.len()));
+    traj.push(&sim.system.particles.position);
+    for f in 1..=frames {
+        run.frame(substeps)?;
+        traj.push(&run.sim.system.particles.position);
+        progress.set(f as u64);
+    }
+    Ok(traj)
 }
 
 /// Warns on stderr (or, with `--strict`, fails) when a linear solve missed its tolerance.
@@ -165,45 +226,32 @@ fn frames_of(args: &Args, spec: &regcloth::scene::SceneSpec) -> anyhow::Result<u
     })
 }
 
-/// Runs `frames` frames of `substeps` steps inside the atomic writer of `path`, one CSV frame
-/// after each: on divergence or an interruption the writer is aborted and the temporary file
-/// removed. A failed step's error names the run (`context`); an interruption or a failed
-/// write comes back as it is.
+/// Runs `frames` frames of `substeps` steps while staging the CSV of `path`, one frame after
+/// each: on divergence or an interruption the staged file is removed with the staging. A
+/// failed step's error names the run; an interruption or a failed write comes back as it is.
 fn stream_csv(
-    sim: &mut Simulation,
+    run: &mut Run<'_>,
+    staging: &mut regcloth::io::Staging,
     path: &std::path::Path,
     (frames, substeps): (usize, usize),
-    stepping: &mut Duration,
     progress: &mut Progress,
-    context: &dyn Fn() -> String,
 ) -> anyhow::Result<()> {
-    let mut failure: Option<regcloth::Error> = None;
-    let watch = crate::cli::interrupt::InterruptWatch::install();
-    let written = regcloth::io::write_atomic(path, |w| {
+    let mut failure: Option<anyhow::Error> = None;
+    let written = staging.stage_file(path, |w| {
         write_csv_header(w)?;
-        write_csv_frame(w, 0, &sim.system.particles.position)?;
+        write_csv_frame(w, 0, &run.sim.system.particles.position)?;
         for f in 1..=frames {
-            let t = Instant::now();
-            let r = sim.run(substeps as u64);
-            *stepping += t.elapsed();
-            if let Err(e) = r {
+            if let Err(e) = run.frame(substeps) {
                 failure = Some(e);
                 return Err(std::io::Error::other("simulation stopped"));
             }
-            write_csv_frame(w, f, &sim.system.particles.position)?;
+            write_csv_frame(w, f, &run.sim.system.particles.position)?;
             progress.set(f as u64);
-            if watch.received().is_some() {
-                return Err(std::io::Error::other("interrupted"));
-            }
         }
         Ok(())
     });
-    if let Some(interrupted) = watch.received() {
-        return Err(interrupted.into());
-    }
-    drop(watch);
     if let Some(e) = failure {
-        return Err(anyhow::Error::from(e).context(context()));
+        return Err(e);
     }
     Ok(written?)
 }

@@ -15,7 +15,7 @@ pub struct Args {
     /// The HTML file to write.
     #[arg(long, value_name = "FILE.html")]
     out: PathBuf,
-    /// Playback (and sampling) rate, frames per second.
+    /// Playback (and sampling) rate, frames per second (0 < FPS <= 100).
     #[arg(long, default_value_t = 30.0)]
     fps: f64,
     /// Most frames to embed (sampled evenly beyond it).
@@ -30,6 +30,8 @@ pub struct Args {
 
 /// Runs `regcloth view`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::cli::export_args::check_fps(args.fps)?;
+    regcloth::io::check_output(&args.out).map_err(|e| anyhow::Error::from(e).context("--out"))?;
     let mut paths = vec![args.trajectory.as_path()];
     if let Some(o) = &args.other {
         paths.push(o);

@@ -84,6 +84,22 @@ pub fn sanitize(name: &str) -> String {
 /// one does not overwrite are removed afterwards: a mesh-sequence importer reads every
 /// `frame_*.obj` of a folder, and stale frames would play after the new ones.
 pub fn write_obj_sequence(dir: &Path, run: &Trajectory, name: &str, frames: &[usize]) -> Result<Vec<PathBuf>> {
+    let mut staging = crate::io::Staging::empty();
+    let out = stage_obj_sequence(&mut staging, dir, run, name, frames)?;
+    staging.commit()?;
+    remove_stale_frames(dir, &out)?;
+    Ok(out)
+}
+
+/// Stages the files of [`write_obj_sequence`] in `staging` (nothing appears before its commit)
+/// and returns their paths; call [`remove_stale_frames`] after the commit.
+pub fn stage_obj_sequence(
+    staging: &mut crate::io::Staging,
+    dir: &Path,
+    run: &Trajectory,
+    name: &str,
+    frames: &[usize],
+) -> Result<Vec<PathBuf>> {
     if run.frames() == 0 {
         return Err(Error::invalid("run", name, "has no frames"));
     }
@@ -91,25 +107,24 @@ pub fn write_obj_sequence(dir: &Path, run: &Trajectory, name: &str, frames: &[us
     if let Some(&f) = frames.iter().find(|&&f| f >= run.frames()) {
         return Err(Error::invalid("frames", f, format!("the run has {} frames", run.frames())));
     }
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::io(dir, std::io::Error::other("not a folder: choose a folder for the OBJ sequence")));
+    }
     let digits = frames.len().saturating_sub(1).to_string().len().max(4);
     let paths: Vec<PathBuf> = (0..frames.len()).map(|k| dir.join(format!("frame_{k:0digits$}.obj"))).collect();
     for path in &paths {
         crate::io::output_target(path)?;
     }
-    let mut out = Vec::with_capacity(frames.len());
-    for (path, &f) in paths.into_iter().zip(frames) {
+    for (path, &f) in paths.iter().zip(frames) {
         let time = if run.frame_dt > 0.0 { format!(", t = {} s", f as f64 * run.frame_dt) } else { String::new() };
         let comment = format!("{name}: recorded frame {f} of {}{time}", run.frames());
-        crate::io::write_atomic(&path, |w| write_obj(w, run.frame(f), &run.topology, name, &comment))?;
-        out.push(path);
+        staging.stage_file(path, |w| write_obj(w, run.frame(f), &run.topology, name, &comment))?;
     }
-    remove_stale_frames(dir, &out)?;
-    Ok(out)
+    Ok(paths)
 }
 
 /// Removes the files `frame_N.obj` (N all digits) of `dir` that are not in `kept`.
-fn remove_stale_frames(dir: &Path, kept: &[PathBuf]) -> Result<()> {
+pub fn remove_stale_frames(dir: &Path, kept: &[PathBuf]) -> Result<()> {
     let is_frame = |name: &str| {
         name.strip_prefix("frame_")
             .and_then(|n| n.strip_suffix(".obj"))

@@ -253,6 +253,12 @@ fn background(t: f64) -> [u8; 3] {
 /// A perspective camera mapping world points to supersampled pixel coordinates.
 #[derive(Debug, Clone, Copy)]
 struct Camera {
+    /// The centre of the framed box, world units: the camera works in coordinates relative to
+    /// it and divided by `unit`, so that any scale of coordinates (1e-50 m or 1e200 m) frames
+    /// alike, and a box of no size (every particle at one point) is shown as a dot in the middle.
+    origin: DVec3,
+    /// World length of one camera unit (the box's largest side, or 1 for a box of no size).
+    unit: f64,
     eye: DVec3,
     right: DVec3,
     up: DVec3,
@@ -270,11 +276,18 @@ impl Camera {
         let fwd = -dir;
         let right = fwd.cross(DVec3::Y).normalize();
         let up = right.cross(fwd);
-        let c = bounds.center();
-        let radius = (0.5 * bounds.size().length()).max(1e-9);
+        // Halves first, so that a box from -1e308 to 1e308 does not overflow.
+        let origin = bounds.min * 0.5 + bounds.max * 0.5;
+        let half = bounds.max * 0.5 - bounds.min * 0.5;
+        let largest = 2.0 * half.abs().max_element();
+        let unit = if largest > 0.0 && largest.is_finite() { largest } else { 1.0 };
+        let local_half = half / unit;
+        let radius = local_half.length();
+        let radius = if radius > 1e-9 { radius } else { 0.5 };
         let dist = radius / (0.5 * settings.fov_deg.to_radians()).sin();
-        let eye = c + dir * dist;
-        let mut cam = Camera { eye, right, up, fwd, scale: 1.0, center: (w * 0.5, h * 0.5), offset: (0.0, 0.0) };
+        let eye = dir * dist;
+        let mut cam =
+            Camera { origin, unit, eye, right, up, fwd, scale: 1.0, center: (w * 0.5, h * 0.5), offset: (0.0, 0.0) };
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
         for k in 0..8 {
             let p = DVec3::new(
@@ -299,7 +312,7 @@ impl Camera {
 
     /// Normalised view coordinates `(x/z, y/z, z)`, z along the view direction.
     fn view(&self, p: DVec3) -> (f64, f64, f64) {
-        let d = p - self.eye;
+        let d = (p - self.origin) / self.unit - self.eye;
         let z = d.dot(self.fwd).max(1e-12);
         (d.dot(self.right) / z, d.dot(self.up) / z, z)
     }

@@ -23,13 +23,20 @@
 //! failure) is the robust choice: a failure while writing, the likely one, never touches a
 //! target, existing files are never lost, and no reader ever sees a half-written file.
 
+//!
+//! A command whose outputs are only known as it goes (a trajectory, then pictures) starts from
+//! [`Staging::empty`] and adds each target as it stages it ([`Staging::stage_file`]); dropping
+//! a staging that was not committed (an error, an interruption) removes what it staged.
+
+use super::folder_of;
 use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use tempfile::NamedTempFile;
 
 /// Files written all together or not at all. See the module documentation.
-pub(crate) struct Staging {
+#[derive(Debug)]
+pub struct Staging {
     targets: Vec<PathBuf>,
     staged: Vec<NamedTempFile>,
     /// Folders this staging created (deepest last), removed again if it fails.
@@ -37,18 +44,10 @@ pub(crate) struct Staging {
     committed: bool,
 }
 
-/// The folder of `path` (`.` for a bare file name).
-fn folder_of(path: &Path) -> &Path {
-    match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    }
-}
-
 impl Staging {
     /// Checks the targets (phase 1): each must be absent or a regular file, and not listed
     /// twice. Writes nothing.
-    pub(crate) fn new(targets: Vec<PathBuf>) -> Result<Self> {
+    pub fn new(targets: Vec<PathBuf>) -> Result<Self> {
         // A link's target is what gets written, as in `write_atomic`.
         let targets = targets.iter().map(|t| super::output_target(t)).collect::<Result<Vec<_>>>()?;
         for (n, t) in targets.iter().enumerate() {
@@ -59,22 +58,47 @@ impl Staging {
         Ok(Staging { targets, staged: Vec::new(), created_dirs: Vec::new(), committed: false })
     }
 
+    /// A staging with no targets yet, for [`Staging::stage_file`].
+    #[must_use]
+    pub fn empty() -> Self {
+        Staging { targets: Vec::new(), staged: Vec::new(), created_dirs: Vec::new(), committed: false }
+    }
+
+    /// How many files are staged.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.staged.len()
+    }
+
+    /// True when nothing is staged.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.staged.is_empty()
+    }
+
+    /// Adds the target `path` (checked as [`Staging::new`] checks its targets) after those
+    /// staged so far, and stages its contents at once.
+    pub fn stage_file(&mut self, path: &Path, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+        assert_eq!(self.staged.len(), self.targets.len(), "stage_file after every listed target is staged");
+        let target = super::output_target(path)?;
+        if self.targets.contains(&target) {
+            return Err(Error::io(&target, std::io::Error::other("would be written twice by this command")));
+        }
+        self.targets.push(target);
+        let staged = self.stage(write);
+        if staged.is_err() {
+            self.targets.pop();
+        }
+        staged
+    }
+
     /// Writes the next target's contents to a temporary file beside it (phase 2). Targets are
     /// staged in the order given to [`Staging::new`].
-    pub(crate) fn stage(&mut self, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
+    pub fn stage(&mut self, write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>) -> Result<()> {
         let path = self.targets.get(self.staged.len()).expect("one stage call per target").clone();
         let dir = folder_of(&path).to_path_buf();
         self.create_dir(&dir)?;
-        let mut builder = tempfile::Builder::new();
-        builder.prefix(".regcloth-").suffix(".tmp");
-        let permissions = match std::fs::metadata(&path) {
-            Ok(m) if m.is_file() => Some(m.permissions()),
-            _ => super::default_permissions(),
-        };
-        if let Some(p) = permissions {
-            builder.permissions(p);
-        }
-        let mut tmp = builder.tempfile_in(&dir).map_err(|e| Error::io(&dir, e))?;
+        let mut tmp = super::temp_file_for(&path)?;
         {
             let mut buffered = std::io::BufWriter::new(tmp.as_file_mut());
             write(&mut buffered).map_err(|e| Error::io(&path, e))?;
@@ -101,7 +125,7 @@ impl Staging {
 
     /// Renames every staged file onto its target (phase 3); on a failure, undoes the renames
     /// already done and returns the error.
-    pub(crate) fn commit(mut self) -> Result<()> {
+    pub fn commit(mut self) -> Result<()> {
         assert_eq!(self.staged.len(), self.targets.len(), "every target is staged before the commit");
         let staged = std::mem::take(&mut self.staged);
         // (target, backup of its old contents if it existed)
@@ -146,10 +170,7 @@ fn backup(target: &Path) -> Result<Option<tempfile::TempPath>> {
     if !target.is_file() {
         return Ok(None);
     }
-    let dir = folder_of(target);
-    let path =
-        tempfile::Builder::new().prefix(".regcloth-").suffix(".bak").tempfile_in(dir).map_err(|e| Error::io(dir, e))?;
-    let path = path.into_temp_path();
+    let path = super::backup_file_for(target)?.into_temp_path();
     // Replace the empty placeholder by a link to the old file (no copy), or by a copy.
     std::fs::remove_file(&path).map_err(|e| Error::io(&*path, e))?;
     if std::fs::hard_link(target, &path).is_err() {

@@ -233,12 +233,101 @@ fn read_common(text: &str, origin: &str) -> Result<(&'static ModelKind, Training
         return Err(fail(origin, format!("unknown field `{key}`, {}", expected_fields(&all))));
     }
     let training = obj.remove("training").expect("checked above");
-    let training: TrainingInfo = serde_json::from_value(training).map_err(|e| fail(origin, e))?;
+    let training: TrainingInfo = serde_json::from_value(training.clone())
+        .map_err(|e| fail(origin, shape_error(&training, &training_template(), "training", e)))?;
     training.check().map_err(|e| fail(origin, training_field(e)))?;
     for key in COMMON_FIELDS {
         obj.remove(key);
     }
     Ok((kind, training, obj))
+}
+
+/// A value of every field of [`TrainingInfo`], as JSON: the shape a file's `training` must have.
+fn training_template() -> Value {
+    let t = TrainingInfo {
+        stiffness: 0.0,
+        damping: 0.0,
+        dt: 0.0,
+        mass: 0.0,
+        rest_length: 0.0,
+        stretches: vec![0.0],
+        steps: 0,
+        noise: 0.0,
+        seed: 0,
+    };
+    serde_json::to_value(t).expect("plain data")
+}
+
+/// A value of every field of [`FitMetrics`], as JSON: the shape a file's `metrics` must have.
+fn metrics_template() -> Value {
+    let output = crate::learning::ols::OutputMetrics { r2: 0.0, rms: 0.0, max_abs: 0.0 };
+    let m = FitMetrics {
+        samples: 0,
+        solver: crate::learning::ols::Solver::Qr,
+        condition_number: 0.0,
+        scaled_condition_number: 0.0,
+        de: output,
+        dv: output,
+        learnt_stiffness: 0.0,
+        learnt_damping: 0.0,
+    };
+    serde_json::to_value(m).expect("plain data")
+}
+
+/// The error of a value that did not deserialize, naming the path of the first field whose
+/// JSON type differs from `template` (`metrics.de: must be an object ...`) rather than a Rust
+/// type; `err`, with any `struct NAME` removed, where the shapes agree.
+fn shape_error(value: &Value, template: &Value, path: &str, err: serde_json::Error) -> String {
+    if let Some(m) = mismatch(value, template, path) {
+        return m;
+    }
+    let text = err.to_string();
+    let text = match text.find("expected struct ") {
+        Some(at) => {
+            let rest = &text[at + "expected struct ".len()..];
+            let end = rest.find(|c: char| !c.is_alphanumeric()).unwrap_or(rest.len());
+            format!("{}expected an object{}", &text[..at], &rest[end..])
+        }
+        None => text,
+    };
+    format!("`{path}`: {text}")
+}
+
+/// The first place where `value` has another JSON type than `template`, as a message naming its
+/// path; fields missing from or unknown to `template` are left to the deserializer.
+fn mismatch(value: &Value, template: &Value, path: &str) -> Option<String> {
+    let kind = |v: &Value| match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    };
+    let shown = |v: &Value| {
+        let t = v.to_string();
+        if t.len() > 40 {
+            format!("{}…", &t[..t.char_indices().nth(40).map_or(t.len(), |(i, _)| i)])
+        } else {
+            t
+        }
+    };
+    match (template, value) {
+        (Value::Object(t), Value::Object(v)) => {
+            t.iter().find_map(|(k, tv)| v.get(k).and_then(|vv| mismatch(vv, tv, &format!("{path}.{k}"))))
+        }
+        (Value::Object(t), other) => {
+            let fields: Vec<&str> = t.keys().map(String::as_str).collect();
+            Some(format!("`{path}` = {}: must be an object with the fields {}", shown(other), fields.join(", ")))
+        }
+        (Value::Array(t), Value::Array(v)) => {
+            let item = t.first()?;
+            v.iter().enumerate().find_map(|(i, vv)| mismatch(vv, item, &format!("{path}[{i}]")))
+        }
+        (Value::Null, _) => None,
+        (t, v) if kind(t) == kind(v) => None,
+        (t, v) => Some(format!("`{path}` = {}: must be {}, not {}", shown(v), kind(t), kind(v))),
+    }
 }
 
 /// The payload of a [`LINEAR`] model file.
@@ -270,7 +359,9 @@ fn linear_fit(payload: Map<String, Value>, training: &TrainingInfo, origin: &str
             }
         }
     }
-    let file: LinearPayload = serde_json::from_value(Value::Object(payload)).map_err(|e| fail(origin, e))?;
+    let metrics = payload.get("metrics").cloned().unwrap_or(Value::Null);
+    let file: LinearPayload = serde_json::from_value(Value::Object(payload))
+        .map_err(|e| fail(origin, shape_error(&metrics, &metrics_template(), "metrics", e)))?;
     let spring = LinearSpring { coefficients: file.coefficients, frame: training.frame() };
     let fit = LinearFit { spring, training: training.clone(), metrics: file.metrics };
     match fit.non_finite_field() {

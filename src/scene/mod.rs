@@ -451,6 +451,14 @@ fn build_cloth(c: &ClothSpec) -> Result<(Particles, Springs, Topology)> {
                         format!("particle index out of range (there are {n} particles)"),
                     ));
                 }
+                if pinned[p] {
+                    let first = list.iter().position(|&q| q == p).unwrap_or(k);
+                    return Err(Error::invalid(
+                        format!("cloth.pins.list[{k}]"),
+                        p,
+                        format!("particle already listed at cloth.pins.list[{first}]"),
+                    ));
+                }
                 pinned[p] = true;
             }
         }
