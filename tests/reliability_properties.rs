@@ -12,7 +12,12 @@ use regcloth::{Simulation, System, Topology, Trajectory};
 /// A random small cloth scene: its size, spring sets, parameters and pins, within the bounds of
 /// a stable semi-implicit step (k Δt² / m ≤ 0.25).
 fn cloth_scene() -> impl Strategy<Value = SceneSpec> {
-    (2usize..7, 2usize..7, 1.0f64..500.0, 0.0f64..3.0, 0.2f64..2.0, 0usize..3, 0usize..4, 0.0f64..15.0).prop_map(
+    cloth_scene_sized(2..7)
+}
+
+/// [`cloth_scene`] with a width and height in `sides`.
+fn cloth_scene_sized(sides: std::ops::Range<usize>) -> impl Strategy<Value = SceneSpec> {
+    (sides.clone(), sides, 1.0f64..500.0, 0.0f64..3.0, 0.2f64..2.0, 0usize..3, 0usize..4, 0.0f64..15.0).prop_map(
         |(w, h, k, c, mass, sets, pins, g)| {
             let springs = ["[\"structural\"]", "[\"structural\", \"shear\"]", "[\"structural\", \"shear\", \"bend\"]"];
             let pins = ["\"none\"", "\"top-row\"", "\"top-corners\"", "{ list = [0] }"][pins];
@@ -104,7 +109,7 @@ proptest! {
     }
 
     #[test]
-    fn the_same_bits_on_one_and_two_threads(spec in cloth_scene(), seed in any::<u64>()) {
+    fn the_same_bits_on_one_and_two_threads(spec in cloth_scene_sized(2..80), seed in any::<u64>()) {
         let sys = displaced(&spec, seed);
         let on = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
