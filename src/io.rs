@@ -3,8 +3,8 @@
 //! # Temporary files
 //!
 //! A file is first written to a temporary file beside its target, named after it:
-//! `.NAME.regcloth-tmp-PID` for the target `NAME` written by process `PID` (a second one of
-//! the same process gets a random suffix). Only the final rename makes the target appear. A
+//! `.NAME.regcloth-PID.tmp` for the target `NAME` written by process `PID` (a second one of
+//! the same process gets a random suffix, `.NAME.regcloth-PID-XXXXXX.tmp`). Only the final rename makes the target appear. A
 //! process that is killed (SIGKILL, a power cut) cannot remove its temporary file, so the name
 //! says what it belongs to and who wrote it: the next write to the same target removes every
 //! such file whose process no longer runs ([`remove_stale_temporaries`]; on systems without
@@ -29,9 +29,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// The marker between a target's name and the writer's process id in a temporary file's name.
-const TEMP_MARK: &str = ".regcloth-tmp-";
-/// The marker of a backup kept while a [`Staging`] commits.
-const BACKUP_MARK: &str = ".regcloth-bak-";
+const MARK: &str = ".regcloth-";
+/// The ending of a temporary file's name.
+const TEMP_END: &str = ".tmp";
+/// The ending of the name of a backup kept while a [`Staging`] commits.
+const BACKUP_END: &str = ".bak";
 /// Longest part of a target's name kept in its temporary file's name, bytes (file names are
 /// limited to 255 bytes on most file systems).
 const NAME_KEPT: usize = 200;
@@ -68,39 +70,39 @@ pub(crate) fn folder_of(path: &Path) -> &Path {
     }
 }
 
-/// The start of the names of `target`'s temporary files (with `mark`), in its folder.
-fn temp_prefix(target: &Path, mark: &str) -> String {
+/// The start of the names of `target`'s temporary files, in its folder.
+fn temp_prefix(target: &Path) -> String {
     let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let mut end = name.len().min(NAME_KEPT);
     while !name.is_char_boundary(end) {
         end -= 1;
     }
-    format!(".{}{mark}", &name[..end])
+    format!(".{}{MARK}", &name[..end])
 }
 
-/// A new temporary file beside `target`, `.NAME.regcloth-tmp-PID`, with the permissions the
+/// A new temporary file beside `target`, `.NAME.regcloth-PID.tmp`, with the permissions the
 /// target will get; stale temporaries of the same target are removed first.
 pub(crate) fn temp_file_for(target: &Path) -> Result<tempfile::NamedTempFile> {
-    temp_with_mark(target, TEMP_MARK)
+    temp_ending(target, TEMP_END)
 }
 
-/// A new backup name beside `target` (a placeholder file), `.NAME.regcloth-bak-PID`.
+/// A new backup name beside `target` (a placeholder file), `.NAME.regcloth-PID.bak`.
 pub(crate) fn backup_file_for(target: &Path) -> Result<tempfile::NamedTempFile> {
-    temp_with_mark(target, BACKUP_MARK)
+    temp_ending(target, BACKUP_END)
 }
 
-fn temp_with_mark(target: &Path, mark: &str) -> Result<tempfile::NamedTempFile> {
+fn temp_ending(target: &Path, ending: &str) -> Result<tempfile::NamedTempFile> {
     let dir = folder_of(target);
     remove_stale_temporaries(target);
     let permissions = match std::fs::metadata(target) {
         Ok(m) if m.is_file() => Some(m.permissions()),
         _ => default_permissions(),
     };
-    let own = format!("{}{}", temp_prefix(target, mark), std::process::id());
+    let own = format!("{}{}", temp_prefix(target), std::process::id());
     let make = |random: usize| {
         let mut builder = tempfile::Builder::new();
         let prefix = if random == 0 { own.clone() } else { format!("{own}-") };
-        builder.prefix(&prefix).suffix("").rand_bytes(random);
+        builder.prefix(&prefix).suffix(ending).rand_bytes(random);
         if let Some(p) = &permissions {
             builder.permissions(p.clone());
         }
@@ -113,7 +115,7 @@ fn temp_with_mark(target: &Path, mark: &str) -> Result<tempfile::NamedTempFile> 
     .map_err(|e| Error::io(dir, e))
 }
 
-/// Removes the temporary and backup files of `target` (`.NAME.regcloth-tmp-PID…`) left by a
+/// Removes the temporary and backup files of `target` (`.NAME.regcloth-PID….tmp`) left by a
 /// process that no longer runs; returns how many were removed. Files of running processes,
 /// and every file where process ids cannot be looked up (no `/proc`), are kept.
 pub fn remove_stale_temporaries(target: &Path) -> usize {
@@ -123,12 +125,13 @@ pub fn remove_stale_temporaries(target: &Path) -> usize {
     let Ok(entries) = std::fs::read_dir(folder_of(target)) else {
         return 0;
     };
-    let prefixes = [temp_prefix(target, TEMP_MARK), temp_prefix(target, BACKUP_MARK)];
+    let prefix = temp_prefix(target);
     let mut removed = 0;
     for entry in entries.flatten() {
         let name = entry.file_name();
         let Some(name) = name.to_str() else { continue };
-        let Some(rest) = prefixes.iter().find_map(|p| name.strip_prefix(p.as_str())) else { continue };
+        let Some(rest) = name.strip_prefix(prefix.as_str()) else { continue };
+        let Some(rest) = rest.strip_suffix(TEMP_END).or_else(|| rest.strip_suffix(BACKUP_END)) else { continue };
         let pid = rest.split('-').next().unwrap_or("");
         let Ok(pid) = pid.parse::<u32>() else { continue };
         if pid == std::process::id() || Path::new("/proc").join(pid.to_string()).exists() {

@@ -100,7 +100,7 @@ impl Trajectory {
         match lines.next() {
             Some((_, h)) if h.trim() == CSV_HEADER => {}
             Some((_, h)) => return Err(format!("line 1: expected header 'frame,particle,x,y,z', found '{h}'")),
-            None => return Err("empty file".into()),
+            None => return Err("empty file: expected the header line `frame,particle,x,y,z`".into()),
         }
         let mut traj = Trajectory::new(topology, 0.0);
         let mut current: Vec<DVec3> = Vec::new();

@@ -62,7 +62,7 @@ fn a_model_field_of_the_wrong_type_is_named_by_its_path() {
 fn measure_refuses_settings_whose_run_diverges() {
     let dir = tempfile::tempdir().unwrap();
     let o = regcloth(dir.path(), &["measure", "paper-cloth-5", "--dt", "1"]);
-    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stdout));
     assert!(stderr(&o).contains("cannot measure a stiffness") && stderr(&o).contains("diverge"), "{}", stderr(&o));
     assert!(o.stdout.is_empty());
 }
@@ -79,8 +79,9 @@ fn measure_refuses_a_model_whose_stiffness_row_is_unstable() {
         dir.path(),
         &["measure", "rope-5", "--model", path.to_str().unwrap(), "--assembly", "averaged", "--forces", "5"],
     );
-    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stdout));
+    assert!(matches!(o.status.code(), Some(1 | 3)), "{}", String::from_utf8_lossy(&o.stdout));
     assert!(stderr(&o).contains("cannot measure a stiffness"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
 }
 
 #[test]

@@ -115,13 +115,19 @@ fn a_stale_temporary_of_a_dead_process_is_removed_by_the_next_write() {
     let mut child = Command::new("true").spawn().unwrap();
     let dead = child.id();
     child.wait().unwrap();
-    let stale = dir.path().join(format!(".big.csv.regcloth-tmp-{dead}"));
-    let live = dir.path().join(format!(".big.csv.regcloth-tmp-{}", std::process::id()));
-    let other = dir.path().join(format!(".other.csv.regcloth-tmp-{dead}"));
+    let stale = dir.path().join(format!(".big.csv.regcloth-{dead}.tmp"));
+    let live = dir.path().join(format!(".big.csv.regcloth-{}.tmp", std::process::id()));
+    let other = dir.path().join(format!(".other.csv.regcloth-{dead}.tmp"));
     for p in [&stale, &live, &other] {
         std::fs::write(p, "partial").unwrap();
     }
+    let stale_random = dir.path().join(format!(".big.csv.regcloth-{dead}-Ab12Cd.tmp"));
+    let stale_backup = dir.path().join(format!(".big.csv.regcloth-{dead}.bak"));
+    for p in [&stale_random, &stale_backup] {
+        std::fs::write(p, "partial").unwrap();
+    }
     regcloth::io::write_bytes_atomic(&dir.path().join("big.csv"), b"done").unwrap();
+    assert!(!stale_random.exists() && !stale_backup.exists());
     assert!(!stale.exists(), "the dead writer's file is removed");
     assert!(live.exists(), "a running writer's file is kept");
     assert!(other.exists(), "another target's file is kept");

@@ -6,7 +6,10 @@ pub fn assert_named(msg: &str) {
     let named = msg.contains('=')
         || msg.contains('`')
         || msg.contains('[')
-        || ["line", "row", "column", "byte", "offset", "header", "field", "frame", "particle"]
+        || [
+            "line", "row", "column", "byte", "offset", "header", "field", "frame", "particle", "version", "format",
+            "samples", "sidecar", "model", "dtype", "shape",
+        ]
             .iter()
             .any(|w| msg.contains(w));
     assert!(named, "an error that names no field or position: {msg}");

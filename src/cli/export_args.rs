@@ -153,7 +153,6 @@ impl ExportArgs {
         if !self.any() {
             return Ok(());
         }
-        check_fps(self.fps)?;
         AnimationSettings { fps: self.fps, max_frames: self.max_frames }.validate()?;
         self.render_settings().validate()?;
         let (w, h) = self.size;

@@ -65,9 +65,10 @@ fn check_stable(
     let mut sim = regcloth::Simulation::new(system.clone(), stepper, spec.dt)?;
     let steps = (spec.frames as u64).saturating_mul(spec.substeps as u64).clamp(1, STABILITY_STEPS);
     sim.run(steps).map_err(|e| {
-        anyhow::anyhow!(
-            "cannot measure a stiffness: the scene's own run diverges with these settings ({e}); \
-             lower --dt or the stiffness"
+        // Still a divergence (exit 3), with what it means for the measurement first.
+        anyhow::Error::from(e).context(
+            "cannot measure a stiffness: the steady state was found, but the scene's own run diverges with \
+             these settings (lower --dt or the stiffness)",
         )
     })
 }
@@ -88,7 +89,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut stepper = args.stepper.stepper(&system, spec.dt)?;
     let context = format!("{} with {}", spec.name, stepper.name());
     check_settle(&system, settings.settle).map_err(|e| flag_error(e).context(context.clone()))?;
-    check_stable(&args.stepper, &spec, &system).map_err(|e| e.context(context.clone()))?;
     // One force at a time, so that an error names the force it happened at.
     let mut stiffness = Vec::with_capacity(settings.forces.len());
     for &force in &settings.forces {
@@ -102,6 +102,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         stiffness.push(k);
     }
+    // After the measurement, so that a failure under load is reported as it was.
+    check_stable(&args.stepper, &spec, &system).map_err(|e| e.context(context.clone()))?;
     let (mean, std) = mean_std(&stiffness);
     let stats = StiffnessStats { forces: settings.forces.clone(), stiffness, mean, std };
     if args.json {

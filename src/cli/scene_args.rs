@@ -29,8 +29,9 @@ pub struct SceneArgs {
 
 /// Most substeps per frame without `--allow-large`.
 pub const SUBSTEPS_LIMIT: usize = 100_000;
-/// Most frames of a run without `--allow-large`.
-pub const FRAMES_LIMIT: usize = 1_000_000;
+/// Most frames of a run without `--allow-large` (runs that keep their frames in memory are
+/// bounded sooner, by [`RECORDED_BYTES_LIMIT`]).
+pub const FRAMES_LIMIT: usize = 1_000_000_000;
 /// Most particles of a scene without `--allow-large` (a 2048 x 2048 cloth).
 pub const PARTICLES_LIMIT: usize = 1 << 22;
 /// Memory a built scene takes per particle, bytes, measured on the cloth scenes (particles,
