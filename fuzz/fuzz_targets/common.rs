@@ -8,7 +8,7 @@ pub fn assert_named(msg: &str) {
         || msg.contains('[')
         || [
             "line", "row", "column", "byte", "offset", "header", "field", "frame", "particle", "version", "format",
-            "samples", "sidecar", "model", "dtype", "shape",
+            "samples", "sidecar", "model", "dtype", "shape", "magic",
         ]
             .iter()
             .any(|w| msg.contains(w));
