@@ -55,6 +55,29 @@ fn png_decodes_and_is_deterministic() {
     assert_ne!(a, c);
 }
 
+/// Small pictures with a colour bar and a title draw inside the image (the bar's margins are
+/// clipped, never drawn out of bounds), or are refused with the dimension that is too small:
+/// never a panic, nor an allocation sized by an underflow.
+#[test]
+fn small_pictures_with_a_colour_bar_stay_inside_the_image() {
+    let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 3);
+    let speed: Vec<f64> = (0..a.last().len()).map(|p| p as f64).collect();
+    for (width, height) in [(16, 16), (40, 30), (64, 48), (100, 20), (20, 100), (64, 16)] {
+        let s = RenderSettings {
+            width,
+            height,
+            title: Some("t".into()),
+            color_label: "speed".into(),
+            ..Default::default()
+        };
+        let panel = Panel { title: "a", state: a.last(), topology: &a.topology, scalars: Some(&speed) };
+        match regcloth::export::render::render_panels(&s, &[panel]) {
+            Ok(img) => assert_eq!(img.dimensions(), (width, height)),
+            Err(e) => assert!(height < 30 && e.to_string().contains("render.height"), "{width}x{height}: {e}"),
+        }
+    }
+}
+
 #[test]
 fn side_by_side_with_colour_bar() {
     let a = cloth_run(Integrator::SEMI_IMPLICIT_EULER, 10);

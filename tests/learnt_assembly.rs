@@ -5,7 +5,7 @@ use glam::{DMat3, DVec3};
 use regcloth::experiments::stiffness::{self, Settle, StiffnessSettings};
 use regcloth::learning::{LinearSpring, TrainingFrame};
 use regcloth::scene::{self, builtin};
-use regcloth::stepper::{Assembly, Integrator, LearntAveraged, LearntSuperposed, Stepper};
+use regcloth::stepper::{Assembly, ImplicitSettings, Integrator, LearntAveraged, LearntSuperposed, Stepper};
 use regcloth::{Error, Simulation, System};
 
 fn exact_model(k: f64, c: f64, dt: f64) -> LinearSpring {
@@ -69,9 +69,18 @@ fn newton_and_running_settle_to_the_same_stiffness() {
     let (sys, _) = paper_system("rope-5", k, c);
     let newton = StiffnessSettings { forces: vec![20.0], ..Default::default() };
     let run = StiffnessSettings { settle: Settle::Run, ..newton.clone() };
+    // The implicit assembly's step is a linear solve to a relative 1e-8 by default, which the
+    // Newton settling's finite differences would drown: it is measured with a tight solve.
+    let tight = ImplicitSettings { newton_iterations: 1, cg_tolerance: 1e-14, cg_max_iterations: 10_000 };
     for assembly in Assembly::all() {
-        let a = stiffness::measure(&sys, assembly.stepper(exact_model(k, c, dt)).as_mut(), dt, &newton).unwrap();
-        let b = stiffness::measure(&sys, assembly.stepper(exact_model(k, c, dt)).as_mut(), dt, &run).unwrap();
+        let stepper = || match assembly.info().takes_solver_settings() {
+            true => {
+                assembly.info().build_with_settings(Some(std::sync::Arc::new(exact_model(k, c, dt))), tight).unwrap()
+            }
+            false => assembly.stepper(exact_model(k, c, dt)),
+        };
+        let a = stiffness::measure(&sys, stepper().as_mut(), dt, &newton).unwrap();
+        let b = stiffness::measure(&sys, stepper().as_mut(), dt, &run).unwrap();
         assert!((a.mean - b.mean).abs() < 1e-8 * a.mean, "{assembly:?}: newton {} vs run {}", a.mean, b.mean);
     }
 }
@@ -159,7 +168,10 @@ fn superposed_conserves_momentum_without_pins_or_external_forces() {
 #[test]
 fn model_with_another_dt_is_refused() {
     let (sys, dt) = paper_system("rope-5", 100.0, 1.0);
-    for assembly in Assembly::all() {
+    // The implicit assembly integrates the learnt force, which holds at any step.
+    let implicit = Simulation::new(sys.clone(), Assembly::IMPLICIT.stepper(exact_model(100.0, 1.0, 2.0 * dt)), dt);
+    assert!(implicit.is_ok());
+    for assembly in Assembly::all().filter(|a| *a != Assembly::IMPLICIT) {
         let err = Simulation::new(sys.clone(), assembly.stepper(exact_model(100.0, 1.0, 2.0 * dt)), dt).err().unwrap();
         match err {
             Error::Model(msg) => assert!(msg.contains("0.02") && msg.contains("0.01"), "{msg}"),

@@ -192,10 +192,13 @@ pub fn render_panels(settings: &RenderSettings, panels: &[Panel<'_>]) -> Result<
     let title_h = if any_title { (fs * 1.8).round() as u32 } else { 0 };
     let bar_w = if any_scalars { ((fs * 7.5).round() as u32).min(w / 3) } else { 0 };
     let n = panels.len() as u32;
-    let pw = (w - bar_w) / n;
-    let ph = h - title_h;
-    if pw < 8 || ph < 8 {
+    let pw = w.saturating_sub(bar_w) / n;
+    let ph = h.saturating_sub(title_h);
+    if pw < 8 {
         return Err(Error::invalid("render.width", w, format!("too small for {n} panels")));
+    }
+    if ph < 8 {
+        return Err(Error::invalid("render.height", h, "too small for the picture below its title"));
     }
     let bounds = match settings.bounds {
         Some(b) => b,
@@ -589,10 +592,11 @@ fn draw_text_overlay(
     let (w, h) = img.dimensions();
     let any_scalars = panels.iter().any(|p| p.scalars.is_some());
     // The colour bar gradient is drawn straight into the image.
-    let bar_x0 = w - bar_w + (fs * 0.6) as u32;
-    let bar_x1 = bar_x0 + fs as u32;
-    let bar_y0 = title_h + (fs * 2.6) as u32;
-    let bar_y1 = h.saturating_sub((fs * 1.2) as u32).max(bar_y0 + 2);
+    // Clipped to the image: on a small picture the bar's margins can reach past its edges.
+    let bar_x0 = (w - bar_w + (fs * 0.6) as u32).min(w);
+    let bar_x1 = (bar_x0 + fs as u32).min(w);
+    let bar_y0 = (title_h + (fs * 2.6) as u32).min(h);
+    let bar_y1 = h.saturating_sub((fs * 1.2) as u32).max(bar_y0 + 2).min(h);
     if any_scalars {
         for y in bar_y0..bar_y1 {
             let t = f64::from(bar_y1 - 1 - y) / f64::from((bar_y1 - bar_y0).max(2) - 1);
