@@ -231,7 +231,13 @@ pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     write_atomic(path, |w| w.write_all(bytes))
 }
 
-/// Reads a whole text file, mapping the error to one that names the path.
+/// Reads a whole text file, mapping the error to one that names the path; a file that is not
+/// UTF-8 text is refused with the offset of its first bad byte.
 pub fn read_to_string(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| Error::io(path, e))
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    String::from_utf8(bytes).map_err(|e| {
+        let offset = e.utf8_error().valid_up_to();
+        let message = format!("not UTF-8 text: invalid byte at offset {offset}");
+        Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidData, message))
+    })
 }

@@ -134,3 +134,20 @@ fn pictures_frame_coincident_and_extreme_coordinates() {
     let point = vec![glam::DVec3::new(3.0, 2.0, 1.0); 16];
     assert!(drawn(&point, Topology::Points) > 10, "coincident particles are drawn as a dot");
 }
+
+/// A text input that is not UTF-8 (a scene file, a data set's sidecar) is refused with its path
+/// and the offset of its first bad byte.
+#[test]
+fn files_that_are_not_utf8_name_the_offset_of_the_bad_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("bad.toml");
+    std::fs::write(&scene, b"name = \"x\xff\"\n").unwrap();
+    let e = regcloth::scene::load(scene.to_str().unwrap()).unwrap_err().to_string();
+    assert!(e.contains("bad.toml") && e.contains("not UTF-8") && e.contains("offset 9"), "{e}");
+    let o = regcloth(dir.path(), &["generate", "--stiffness", "100", "--out", "d.csv"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::write(dir.path().join("d.csv.json"), b"{\"dt\": 0.01\xc3}").unwrap();
+    let o = regcloth(dir.path(), &["fit", "d.csv", "--out", "m.json"]);
+    assert!(!o.status.success() && !dir.path().join("m.json").exists());
+    assert!(stderr(&o).contains("d.csv.json") && stderr(&o).contains("offset 11"), "{}", stderr(&o));
+}

@@ -22,12 +22,8 @@ fuzz_target!(|data: &[u8]| {
             }
         }
         _ => {
-            // The sidecar beside a small valid data file. A sidecar that is not UTF-8 fails as
-            // an I/O error naming the file (`stream did not contain valid UTF-8`), not a field:
-            // only text is fuzzed here.
-            if std::str::from_utf8(rest).is_err() {
-                return;
-            }
+            // The sidecar beside a small valid data file, any bytes (one that is not UTF-8 is
+            // refused with the offset of its first bad byte).
             let dir = tempfile::tempdir().unwrap();
             let csv = dir.path().join("d.csv");
             std::fs::write(&csv, "e,v,de,dv\n0.1,0,0,-0.1\n0.05,-0.1,-0.001,-0.05\n-0.02,0.1,0.001,0.02\n0.3,0.2,0.002,-0.3\n").unwrap();
