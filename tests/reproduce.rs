@@ -233,3 +233,26 @@ fn implicit_statics_are_exact_and_its_damping_grows_with_the_step() {
     }
     assert_ne!(rows[0]["energy_lost_semi_implicit"], "diverged", "the smallest step is stable");
 }
+
+/// A run's files are all written or none: a target that cannot be replaced (a folder named like
+/// an output) fails the run after every part has run, and `out` keeps exactly what it had, with
+/// no staging folder left; a successful run leaves no staging folder either.
+#[test]
+fn a_failed_run_leaves_its_folder_as_it_was() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("table1.png")).unwrap();
+    std::fs::write(out.join("keep.txt"), "mine").unwrap();
+    let cfg = ReproduceConfig { stiffness: vec![250.0], forces: vec![20.0], ..ReproduceConfig::small() };
+    let e = reproduce::run(&cfg, &[Part::Table1], &out, &mut |_, _, _| {}).unwrap_err().to_string();
+    assert!(e.contains("table1.png"), "{e}");
+    let mut left: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    left.sort();
+    assert_eq!(left, ["keep.txt", "table1.png"]);
+    let fresh = dir.path().join("fresh");
+    reproduce::run(&cfg, &[Part::Table1], &fresh, &mut |_, _, _| {}).unwrap();
+    let names: Vec<String> =
+        std::fs::read_dir(&fresh).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    assert!(names.iter().all(|n| !n.starts_with('.')) && names.contains(&"report.md".to_owned()), "{names:?}");
+}

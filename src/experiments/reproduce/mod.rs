@@ -216,14 +216,48 @@ pub fn averaged_fixed_point_stiffness(k: f64, c: f64, dt: f64) -> f64 {
 }
 
 /// Runs `parts` with `cfg` and writes the report and its files into `out`.
+///
+/// The files are written all together or not at all: every part writes into a staging folder
+/// inside `out` (`.regcloth-reproduce-XXXX`), whose files are staged into `out` and committed
+/// together once the report is written ([`crate::io::Staging`]); a run that fails leaves `out`
+/// as it was (and removes it if it created it and it is empty).
 pub fn run(cfg: &ReproduceConfig, parts: &[Part], out: &Path, progress: &mut ProgressFn<'_>) -> Result<Summary> {
     cfg.check()?;
+    let created = !out.exists();
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let result = run_staged(cfg, parts, out, progress);
+    if result.is_err() && created {
+        // Only if still empty: never what another program put there meanwhile.
+        let _ = std::fs::remove_dir(out);
+    }
+    result
+}
+
+/// [`run`] into a staging folder inside `out`, then every file moved into `out`.
+fn run_staged(cfg: &ReproduceConfig, parts: &[Part], out: &Path, progress: &mut ProgressFn<'_>) -> Result<Summary> {
+    let stage =
+        tempfile::Builder::new().prefix(".regcloth-reproduce-").tempdir_in(out).map_err(|e| Error::io(out, e))?;
     let start = Instant::now();
-    let mut ctx = Ctx { cfg, out, progress };
+    let mut ctx = Ctx { cfg, out: stage.path(), progress };
     let sections = run_parts(&mut ctx, parts)?;
     let seconds = start.elapsed().as_secs_f64();
-    write_report(cfg, parts, out, seconds, &sections)
+    let mut summary = write_report(cfg, parts, stage.path(), seconds, &sections)?;
+    // Into `out` all together, with the rollback of [`crate::io::Staging`] should a rename fail.
+    let mut written: Vec<PathBuf> = std::fs::read_dir(stage.path())
+        .map_err(|e| Error::io(stage.path(), e))?
+        .map(|entry| entry.map(|e| e.path()).map_err(|e| Error::io(stage.path(), e)))
+        .collect::<Result<_>>()?;
+    written.sort();
+    let mut staging = crate::io::Staging::empty();
+    for from in &written {
+        let to = out.join(from.file_name().expect("a folder entry has a name"));
+        staging.stage_file(&to, |w| std::io::copy(&mut std::fs::File::open(from)?, w).map(|_| ()))?;
+    }
+    staging.commit()?;
+    for f in &mut summary.files {
+        *f = out.join(f.file_name().expect("a written file has a name"));
+    }
+    Ok(summary)
 }
 
 /// Runs the selected parts in report order, each computing its results and then writing its
