@@ -167,7 +167,13 @@ fn limits_name_the_flag_and_allow_large_lifts_them() {
         (&["simulate", "paper-cloth-5", "--substeps", "4294967296", "--frames", "1"], "--substeps 4294967296"),
         (&["simulate", "paper-cloth-5", "--size", "8000x8000", "--png", "x.png"], "--size 8000x8000"),
         (&["simulate", "cloth-4096x4096", "--frames", "1"], "16777216 particles"),
-        (&["compare", "paper-cloth-5", "--model", "exact", "--frames", "1000000000"], "--frames 1000000000"),
+        // With an export both runs are recorded, and their memory is bounded; without one the
+        // comparison streams, and only the number of frames is.
+        (
+            &["compare", "paper-cloth-5", "--model", "exact", "--frames", "1000000000", "--gif", "c.gif"],
+            "--frames 1000000000",
+        ),
+        (&["compare", "paper-cloth-5", "--model", "exact", "--frames", "2000000000"], "--frames 2000000000"),
         (&["simulate", "warp-cloth-128", "--frames", "900000", "--png", "x.png"], "--frames 900000"),
         (&["render", "x.csv", "--png", "x.png", "--size", "4097x16"], "--size 4097x16"),
     ];

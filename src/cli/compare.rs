@@ -3,7 +3,7 @@
 use crate::cli::progress::Progress;
 use crate::cli::scene_args::SceneArgs;
 use crate::cli::stepper_args::load_model;
-use regcloth::experiments::compare::{compare_runs, Comparison, Run, RMSE_STEPS};
+use regcloth::experiments::compare::{compare_recorded, Comparison, Run, RMSE_STEPS};
 use regcloth::stepper::{Assembly, Integrator};
 
 /// Arguments of `regcloth compare`.
@@ -37,20 +37,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (spec, system) = args.scene.load()?;
     let model = load_model(&args.model, &system, spec.dt)?;
     let frames = args.frames.unwrap_or_else(|| spec.frames.max(1000usize.div_ceil(spec.substeps)));
-    // Both runs are kept in memory: their size is bounded before they start.
-    args.scene.check_frames(frames, system.len(), 2)?;
+    // Both runs are kept in memory only for the exports (their size is bounded before they
+    // start); the comparison itself is computed as the runs go.
+    let record = args.export.any();
+    args.scene.check_frames(frames, system.len(), if record { 2 } else { 0 })?;
     // Frame 0, the initial state, and one per frame run.
     args.export.check(Some(frames + 1), 2, args.scene.allow_large)?;
     let mut progress = Progress::new("compare", frames as u64);
-    let result = compare_runs(
-        &system,
-        args.reference.stepper(),
-        args.assembly.stepper(model),
-        spec.dt,
-        frames,
-        spec.substeps,
-        |f| progress.set(f as u64),
-    );
+    let steppers = (args.reference.stepper(), args.assembly.stepper(model));
+    let result =
+        compare_recorded(&system, steppers, spec.dt, (frames, spec.substeps), record, |f| progress.set(f as u64));
     progress.finish();
     // The error names the run that failed; a divergence stays an `Error::Diverged` (exit 3).
     let (cmp, reference, learnt) = result.map_err(|e| {

@@ -113,6 +113,20 @@ pub fn compare_runs(
     dt: f64,
     frames: usize,
     substeps: usize,
+    on_frame: impl FnMut(usize),
+) -> std::result::Result<(Comparison, Trajectory, Trajectory), RunError> {
+    compare_recorded(system, (reference, candidate), dt, (frames, substeps), true, on_frame)
+}
+
+/// [`compare_runs`], keeping every frame of both runs in their trajectories when `record`, and
+/// only frame 0 otherwise: the comparison is computed as the runs go, so a comparison without
+/// exports takes memory for two states whatever its length.
+pub fn compare_recorded(
+    system: &System,
+    (reference, candidate): (Box<dyn Stepper>, Box<dyn Stepper>),
+    dt: f64,
+    (frames, substeps): (usize, usize),
+    record: bool,
     mut on_frame: impl FnMut(usize),
 ) -> std::result::Result<(Comparison, Trajectory, Trajectory), RunError> {
     let (name_a, name_b) = (reference.name(), candidate.name());
@@ -141,8 +155,10 @@ pub fn compare_runs(
                 (max_deviation, max_deviation_step) = (d, step);
             }
         }
-        ta.push(&a.system.particles.position);
-        tb.push(&b.system.particles.position);
+        if record {
+            ta.push(&a.system.particles.position);
+            tb.push(&b.system.particles.position);
+        }
         on_frame(f);
     }
     let (xa, xb) = (&a.system.particles.position, &b.system.particles.position);
@@ -159,4 +175,26 @@ pub fn compare_runs(
         final_max_distance: max_distance(xa, xb),
     };
     Ok((comparison, ta, tb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stepper::Integrator;
+
+    /// Without recording, the comparison is the same and the trajectories hold frame 0 only.
+    #[test]
+    fn a_comparison_without_recording_is_the_same_and_keeps_one_frame() {
+        let spec = crate::scene::load("paper-cloth-5").unwrap();
+        let system = spec.build().unwrap();
+        let run = |record| {
+            let steppers = (Integrator::SEMI_IMPLICIT_EULER.stepper(), Integrator::EXPLICIT_EULER.stepper());
+            compare_recorded(&system, steppers, spec.dt, (30, spec.substeps), record, |_| {}).unwrap()
+        };
+        let (kept, ta, tb) = run(true);
+        let (streamed, sa, sb) = run(false);
+        assert_eq!(kept, streamed);
+        assert_eq!((ta.frames(), tb.frames()), (31, 31));
+        assert_eq!((sa.frames(), sb.frames()), (1, 1));
+    }
 }
